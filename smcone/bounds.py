@@ -1,0 +1,152 @@
+"""Constants and bounds of Theorems 2, 5 and 6.
+
+.. math::
+
+    \\rho = \\|A - B (c^T B)^{-1} c^T A\\|, \\quad
+    \\gamma = \\|B (c^T B)^{-1}\\|\\,K(x(t_i)) + \\|B\\| d_{max}, \\quad
+    \\mu = \\|B (c^T B)^{-1}\\|\\,K + \\|B\\| d_{max}
+
+Every inter-event bound comes from the comparison-lemma estimate
+
+.. math::
+
+    \\|e(t)\\| \\le \\frac{\\rho \\|x_i\\| + \\gamma}{\\|A\\|}\\,(e^{\\|A\\|(t - t_i)} - 1),
+
+solved for the time ``e`` needs to reach the size that fires the rule. Two versions are
+returned: ``corrected`` (the algebra carried out) and ``paper`` (the printed formula).
+They differ in two places, written up in ``docs/paper_notes.md``:
+
+* (15a)/(27a): the printed bound drops the factor ``sin(θ/2n)`` on its last term; the
+  printed value is smaller (weaker but still valid).
+* (15b)/(27b): the printed bound has ``||c|| ρ ||x|| + γ`` where the derivation gives
+  ``||c|| (ρ ||x|| + γ)``; for ``||c|| > 1`` the printed value is larger and can fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import scipy.linalg
+
+from .plant import LinearPlant
+from .surfaces import SlidingSurfaces
+
+__all__ = ["BoundContext", "condition_9", "ultimate_bound"]
+
+
+def _ln1p_over(a: float, arg: float) -> float:
+    """``ln(1 + arg) / a`` or NaN where the argument makes it undefined or non-positive."""
+    if not math.isfinite(arg) or arg <= 0.0:
+        return math.nan
+    return math.log1p(arg) / a
+
+
+@dataclasses.dataclass(frozen=True)
+class BoundContext:
+    """Norms of one plant and surface used by every bound.
+
+    Attributes
+    ----------
+    norm_A : float
+        ``||A||`` (spectral norm).
+    rho : float
+    b_gain : float
+        ``||B (c^T B)^{-1}||``.
+    norm_B : float
+    norm_c : float
+    d_max : float
+    """
+
+    norm_A: float
+    rho: float
+    b_gain: float
+    norm_B: float
+    norm_c: float
+    d_max: float
+
+    @classmethod
+    def build(cls, plant: LinearPlant, surfaces: SlidingSurfaces) -> BoundContext:
+        """Compute the norms for ``plant`` and the surface ``c``."""
+        A, B, c = plant.A, plant.B, surfaces.c
+        cB = float(c @ B)
+        M = A - np.outer(B / cB, c @ A)
+        return cls(norm_A=float(np.linalg.norm(A, 2)), rho=float(np.linalg.norm(M, 2)),
+                   b_gain=float(np.linalg.norm(B / cB)), norm_B=float(np.linalg.norm(B)),
+                   norm_c=float(np.linalg.norm(c)), d_max=plant.d_max)
+
+    def gamma(self, K: float) -> float:
+        """``γ`` (or ``μ`` for a constant ``K``) for the gain ``K`` in force."""
+        return self.b_gain * abs(K) + self.norm_B * self.d_max
+
+    # -- per-rule lower bounds on the inter-event time ------------------------------------
+    def direction(self, norm_x: float, half_angle: float, K: float) -> tuple[float, float]:
+        """(15a)/(27a): rule (5)/(22) with threshold angle ``half_angle = θ/2n``."""
+        a, rho, g = self.norm_A, self.rho, self.gamma(K)
+        sin_phi = math.sin(half_angle)
+        corrected = _ln1p_over(a, a * sin_phi * norm_x / (rho * norm_x + g))
+        paper = (_ln1p_over(a, sin_phi * a / rho - (g / rho) * a / (rho * norm_x + g))
+                 if rho > 0 else math.nan)
+        return corrected, paper
+
+    def size(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
+        """(15b)/(27b): a size rule ``|c^T A e| >= threshold``."""
+        a, rho, g, nc = self.norm_A, self.rho, self.gamma(K), self.norm_c
+        corrected = _ln1p_over(a, threshold / (nc * (rho * norm_x + g)))
+        paper = _ln1p_over(a, threshold / (nc * rho * norm_x + g))
+        return corrected, paper
+
+    def error_norm(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
+        """Band baseline ``||e|| >= threshold`` (no printed counterpart)."""
+        a, rho, g = self.norm_A, self.rho, self.gamma(K)
+        v = _ln1p_over(a, a * threshold / (rho * norm_x + g))
+        return v, math.nan
+
+
+def condition_9(*, k0: float, k1: float, sigma: float, beta: float, cB: float,
+                d_max: float) -> tuple[bool, str]:
+    """Check (9), ``K(x) > |c^T B| d_max + σ ||x|| + β`` for every ``x``.
+
+    With ``K(x) = k0 + k1 ||x||`` this holds for all ``x`` iff ``k0 > |c^T B| d_max + β``
+    and ``k1 >= σ``. Returns ``(holds, explanation)``.
+    """
+    need0 = abs(cB) * d_max + beta
+    ok = k0 > need0 and k1 >= sigma
+    text = (f"K(x) = {k0:g} + {k1:g}|x| vs |c^T B| d_max + β + σ|x| = {need0:g} + {sigma:g}|x|"
+            f": k0 {'>' if k0 > need0 else '<='} {need0:g}, k1 {'>=' if k1 >= sigma else '<'}"
+            f" {sigma:g}")
+    return ok, text
+
+
+def ultimate_bound(plant: LinearPlant, surfaces: SlidingSurfaces, nu: float,
+                   Q: np.ndarray | None = None) -> dict[str, float]:
+    """Radius of ``Ω`` (Theorem 5), as printed and corrected.
+
+    ``P̃`` solves ``(A11 - A12 c1^T)^T P̃ + P̃ (A11 - A12 c1^T) = -Q̃`` (``Q̃ = I`` unless
+    given), in regular coordinates. The printed radius is
+
+    ``ν/||A|| + 2ν(1 + ||c1||) ||P̃ A12|| / (λmin(Q̃) ||A||)``.
+
+    The proof shows ``V̇ < 0`` outside the ball of radius ``r1 = 2ν||P̃A12||/(λmin(Q̃)||A||)``
+    in ``x1``; the invariant set is the sublevel set of ``V`` that contains that ball,
+    whose radius is ``r1 sqrt(λmax(P̃)/λmin(P̃))``. ``corrected`` uses that radius.
+    """
+    rf = plant.regular_form()
+    cr = rf.surface_to_regular(surfaces.c)
+    c1 = cr[:-1]
+    n1 = plant.n - 1
+    Acl = rf.A11 - rf.A12 @ c1[None, :]
+    Q = np.eye(n1) if Q is None else np.asarray(Q, dtype=float)
+    P = scipy.linalg.solve_continuous_lyapunov(Acl.T, -Q)
+    lam_Q = float(np.min(np.linalg.eigvalsh(Q)))
+    eigP = np.linalg.eigvalsh(0.5 * (P + P.T))
+    norm_A = float(np.linalg.norm(plant.A, 2))
+    pa = float(np.linalg.norm(P @ rf.A12, 2))
+    nc1 = float(np.linalg.norm(c1))
+    r1 = 2 * nu * pa / (lam_Q * norm_A)
+    paper = nu / norm_A + (1 + nc1) * r1
+    r1c = r1 * math.sqrt(eigP[-1] / eigP[0])
+    corrected = nu / norm_A + (1 + nc1) * r1c
+    return {"paper": paper, "corrected": corrected, "x1_radius_paper": r1,
+            "x1_radius_corrected": r1c, "norm_A": norm_A, "lambda_min_Q": lam_Q}

@@ -1,0 +1,25 @@
+"""Domain exceptions. Each subclasses a builtin so ``except ValueError`` still works."""
+
+from __future__ import annotations
+
+__all__ = ["SmconeError", "PlantError", "SurfaceError", "ScenarioError", "ModelError"]
+
+
+class SmconeError(Exception):
+    """Base class of every error raised on purpose by smcone."""
+
+
+class PlantError(SmconeError, ValueError):
+    """The plant matrices are malformed, non-finite or uncontrollable."""
+
+
+class SurfaceError(SmconeError, ValueError):
+    """A sliding surface is malformed or its reduced-order dynamics are not Hurwitz."""
+
+
+class ScenarioError(SmconeError, ValueError):
+    """A scenario field is unknown, missing or has a bad value; the message names the field."""
+
+
+class ModelError(SmconeError, ValueError):
+    """An MJCF model is missing or lacks the named joints, actuators or sites."""

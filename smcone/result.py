@@ -1,0 +1,181 @@
+"""The one result object every simulator returns.
+
+A :class:`SimResult` holds the sampled closed loop (``t``, ``x``, ``u``, ``d`` and the
+sliding variables), the trigger log (instants, the rule that fired, the law in force and
+the theorem's lower bound on the inter-event time that starts there) and a
+:class:`Status`. Simulators build it with :func:`SimResult.from_run`, which derives the
+sliding variables and cone membership from the state so that no simulator can get them
+inconsistent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Status", "TriggerLog", "SimResult", "STATUS_MESSAGE"]
+
+
+class Status(str, enum.Enum):
+    """How a run ended."""
+
+    COMPLETE = "complete"
+    DIVERGED = "diverged"
+    ZENO = "zeno"
+    NAN_CONTROL = "nan_control"
+
+
+STATUS_MESSAGE = {
+    Status.COMPLETE: "ran to t_final",
+    Status.DIVERGED: "state norm exceeded the divergence threshold or became non-finite",
+    Status.ZENO: "the cap on the number of triggers was reached (Zeno guard)",
+    Status.NAN_CONTROL: "the control law returned a non-finite value",
+}
+
+
+@dataclasses.dataclass
+class TriggerLog:
+    """Growing record of trigger instants, filled by a :class:`~smcone.strategy.Controller`.
+
+    Attributes
+    ----------
+    times : list of float, s
+        Trigger instants ``t_i`` (the first is the initial sample at ``t0``).
+    rules : list of str
+        Name of the rule (or rules, joined by ``+``) that fired; ``"initial"`` first.
+    modes : list of str
+        Name of the mode (law and rule set) chosen at that trigger.
+    bounds : list of float, s
+        Lower bound on the inter-event time that starts at this trigger, corrected
+        derivation (NaN where the mode has none).
+    bounds_paper : list of float, s
+        The same bound as printed in the paper (NaN where undefined or not positive).
+    dwell_bound : list of bool
+        True where the minimum dwell delayed this trigger.
+    """
+
+    times: list[float] = dataclasses.field(default_factory=list)
+    rules: list[str] = dataclasses.field(default_factory=list)
+    modes: list[str] = dataclasses.field(default_factory=list)
+    bounds: list[float] = dataclasses.field(default_factory=list)
+    bounds_paper: list[float] = dataclasses.field(default_factory=list)
+    dwell_bound: list[bool] = dataclasses.field(default_factory=list)
+
+    def append(self, t: float, rule: str, mode: str, bound: float, bound_paper: float,
+               dwell: bool) -> None:
+        """Record one trigger."""
+        self.times.append(float(t))
+        self.rules.append(rule)
+        self.modes.append(mode)
+        self.bounds.append(float(bound))
+        self.bounds_paper.append(float(bound_paper))
+        self.dwell_bound.append(bool(dwell))
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
+@dataclasses.dataclass(frozen=True)
+class SimResult:
+    """Sampled closed loop of one run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,), s
+        Sample times; ``t[0] = 0``.
+    x : ndarray, shape (N, n)
+        State in the plant's coordinates.
+    u : ndarray, shape (N,)
+        Control input held on ``[t[k], t[k+1])``.
+    d : ndarray, shape (N,)
+        Matched disturbance at ``t[k]``.
+    s, s_hat, s_check : ndarray, shape (N,)
+        ``c^T x``, ``ĉ^T x``, ``č^T x``.
+    in_cone, in_practical_cone : ndarray of bool, shape (N,)
+        Membership of ``D = {ŝ š <= 0}`` and ``D* = D ∪ {|s| <= δ}``.
+    trigger_times : ndarray, shape (M,), s
+    trigger_rule, trigger_mode : ndarray of str, shape (M,)
+    trigger_bound, trigger_bound_paper : ndarray, shape (M,), s
+        Lower bound on the inter-event time starting at each trigger (NaN if none).
+    trigger_dwell : ndarray of bool, shape (M,)
+        Triggers delayed by the minimum dwell.
+    status : Status
+    status_time : float, s
+        Time at which the run stopped (``t_final`` when complete).
+    simulator, strategy : str
+    dt : float, s
+        Output (and, for the fixed-step simulator, integration) step.
+    delta : float
+        Half-width of the band in ``D*``.
+    state_names : tuple of str
+    extras : dict
+        Simulator-specific raw data (for MuJoCo: ``qpos``, ``qvel``, ``act``).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    d: np.ndarray
+    s: np.ndarray
+    s_hat: np.ndarray
+    s_check: np.ndarray
+    in_cone: np.ndarray
+    in_practical_cone: np.ndarray
+    trigger_times: np.ndarray
+    trigger_rule: np.ndarray
+    trigger_mode: np.ndarray
+    trigger_bound: np.ndarray
+    trigger_bound_paper: np.ndarray
+    trigger_dwell: np.ndarray
+    status: Status
+    status_time: float
+    simulator: str
+    strategy: str
+    dt: float
+    delta: float
+    state_names: tuple[str, ...]
+    message: str = ""
+    extras: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @classmethod
+    def from_run(cls, *, t: np.ndarray, x: np.ndarray, u: np.ndarray, d: np.ndarray,
+                 surfaces: Any, log: TriggerLog, status: Status, status_time: float,
+                 simulator: str, strategy: str, dt: float, delta: float,
+                 state_names: tuple[str, ...], message: str = "",
+                 extras: dict[str, Any] | None = None) -> SimResult:
+        """Assemble a result, deriving ``s``, ``ŝ``, ``š`` and membership from ``x``.
+
+        ``surfaces`` is a :class:`~smcone.surfaces.SlidingSurfaces`.
+        """
+        x = np.asarray(x, dtype=float)
+        s, s_hat, s_check = surfaces.values(x)
+        in_cone = s_hat * s_check <= 0.0
+        in_pc = in_cone | (np.abs(s) <= delta)
+        return cls(
+            t=np.asarray(t, dtype=float), x=x, u=np.asarray(u, dtype=float),
+            d=np.asarray(d, dtype=float), s=s, s_hat=s_hat, s_check=s_check,
+            in_cone=in_cone, in_practical_cone=in_pc,
+            trigger_times=np.asarray(log.times, dtype=float),
+            trigger_rule=np.asarray(log.rules, dtype=str),
+            trigger_mode=np.asarray(log.modes, dtype=str),
+            trigger_bound=np.asarray(log.bounds, dtype=float),
+            trigger_bound_paper=np.asarray(log.bounds_paper, dtype=float),
+            trigger_dwell=np.asarray(log.dwell_bound, dtype=bool),
+            status=Status(status), status_time=float(status_time), simulator=simulator,
+            strategy=strategy, dt=float(dt), delta=float(delta),
+            state_names=tuple(state_names), message=message or STATUS_MESSAGE[Status(status)],
+            extras=dict(extras or {}),
+        )
+
+    @property
+    def inter_event_times(self) -> np.ndarray:
+        """Inter-event times ``t_{i+1} - t_i``, shape (M-1,), s."""
+        return np.diff(self.trigger_times)
+
+    @property
+    def n_triggers(self) -> int:
+        """Number of triggers after the initial sample."""
+        return max(len(self.trigger_times) - 1, 0)

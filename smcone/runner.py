@@ -1,0 +1,69 @@
+"""Run a scenario and write its run folder (the edge between core and outputs)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .build import Setup, run
+from .metrics import summarize
+from .outputs import prepare_dir, write_json, write_trajectory
+from .result import SimResult
+from .scenario import Scenario
+
+__all__ = ["execute", "scenario_extras"]
+
+
+def scenario_extras(su: Setup) -> dict[str, Any]:
+    """Scenario-level facts recorded beside the run metrics in ``summary.json``."""
+    from .lyapunov import common_lyapunov
+
+    M = su.surfaces.reduced_matrices()
+    cl = common_lyapunov([M["c_hat"], M["c_check"]])
+    return {
+        "theta": su.surfaces.theta,
+        "theta_over_pi": su.surfaces.theta / np.pi,
+        "cone_opening": su.surfaces.opening,
+        "surface_inside_cone": su.surfaces.surface_inside_cone,
+        "common_lyapunov_exists": cl.exists,
+        "common_lyapunov_margin": cl.margin,
+        "mode_switch": su.params.mode_switch,
+        "overrides": list(su.scenario.overrides),
+    }
+
+
+def execute(sc: Scenario, out: Path, *, force: bool = False, figures: bool = True,
+            rrd: bool = True, spawn: bool = False) -> tuple[dict[str, Any], list[Path]]:
+    """Run ``sc`` and write ``summary.json``, ``trajectory.npz``, figures and ``run.rrd``."""
+    out = prepare_dir(Path(out), force=force)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result, su = run(sc)
+    extra = scenario_extras(su)
+    extra["warnings"] = [str(w.message) for w in caught]
+    summary = summarize(result, scenario=sc.name, extra=extra)
+    files = [write_json(out / "summary.json", summary),
+             write_trajectory(out / "trajectory.npz", result)]
+    files.append(write_json(out / "scenario.json", sc.as_nested()))
+    if figures:
+        from .plots import save_figures
+        files += save_figures(result, out, surfaces=su.surfaces)
+    if rrd or spawn:
+        _record(result, su, sc, summary, out, files, rrd=rrd, spawn=spawn)
+    return summary, files
+
+
+def _record(result: SimResult, su: Setup, sc: Scenario, summary: dict, out: Path,
+            files: list[Path], *, rrd: bool, spawn: bool) -> None:
+    from .recording import spawn_recording, write_recording
+
+    meta = sc.as_nested()
+    model = result.extras.get("model_path")
+    if rrd:
+        files.append(write_recording(result, out, scenario=meta, summary=summary,
+                                     model_path=model))
+    if spawn:
+        spawn_recording(result, scenario=meta, summary=summary, model_path=model)

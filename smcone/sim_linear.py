@@ -1,0 +1,281 @@
+"""Linear closed-loop simulators: fixed step and event-located.
+
+Both integrate ``x' = A x + B (u + d)`` with the exact ZOH map of :mod:`smcone.discretize`
+on the output grid ``t_k = k dt`` and drive a :class:`~smcone.strategy.Controller`.
+
+* :func:`simulate_fixed` checks the trigger rules at every grid point; a trigger takes
+  effect at the first grid point where the combination of rules is satisfied, so
+  inter-event times are multiples of ``dt``.
+* :func:`simulate_exact` finds each trigger instant between grid points by bracketing the
+  guard of the rule that fired (Brent's method, ``|Δt| <= 1e-12`` s), switches ``u``
+  there and continues from the off-grid instant; outputs stay on the grid.
+
+Grid points are checked in vectorised blocks: with ``u`` held, the next ``L`` states are
+one matrix product (:meth:`~smcone.discretize.StepMap.propagate`); the block grows while
+no trigger occurs and shrinks to the last inter-event length after one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.optimize
+
+from .discretize import StepMap
+from .disturbances import Disturbance
+from .plant import LinearPlant
+from .result import SimResult, Status
+from .strategy import Controller
+
+__all__ = ["simulate", "simulate_fixed", "simulate_exact", "SIMULATORS"]
+
+_SNAP = 1e-11  # s: a located instant this close to a grid point is taken on the grid
+
+
+def _check_inputs(plant: LinearPlant, disturbance: Disturbance, x0: np.ndarray,
+                  t_final: float, dt: float) -> np.ndarray:
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if x0.shape != (plant.n,):
+        raise ValueError(f"x0 must have {plant.n} entries, got {x0.size}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("x0 has non-finite entries")
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number, got {dt}")
+    if not (t_final > 0 and math.isfinite(t_final)):
+        raise ValueError(f"t_final must be a positive number, got {t_final}")
+    if disturbance.peak > plant.d_max * (1 + 1e-12):
+        raise ValueError(f"disturbance peak {disturbance.peak:g} exceeds the plant's "
+                         f"d_max = {plant.d_max:g}")
+    return x0
+
+
+class _Run:
+    """Shared bookkeeping of one linear run."""
+
+    def __init__(self, plant, controller, disturbance, x0, t_final, dt, divergence_norm,
+                 block):
+        self.plant = plant
+        self.ctrl = controller
+        self.N = int(round(t_final / dt))
+        self.dt = dt
+        self.t = np.arange(self.N + 1) * dt
+        self.map = StepMap(plant.A, plant.B, dt, block=block)
+        self.coef = self.map.coefficients(disturbance, self.t[:-1])
+        self.W = self.map.forcing(self.coef)
+        self.dvals = np.asarray(disturbance(self.t), dtype=float)
+        self.X = np.empty((self.N + 1, plant.n))
+        self.U = np.empty(self.N + 1)
+        self.X[0] = x0
+        self.limit = divergence_norm
+        self.status = Status.COMPLETE
+        self.stop_k = self.N
+        self.block = block
+
+    def diverged_row(self, Xb: np.ndarray) -> int:
+        """First row of ``Xb`` that is non-finite or beyond the divergence norm (-1: none)."""
+        nrm = np.einsum("ij,ij->i", Xb, Xb)
+        bad = ~(nrm <= self.limit ** 2)
+        return int(bad.argmax()) if bad.any() else -1
+
+    def finish(self, name: str, k: int, extras=None) -> SimResult:
+        s = self.ctrl.strategy
+        self.U[k] = self.ctrl.u
+        return SimResult.from_run(
+            t=self.t[:k + 1], x=self.X[:k + 1], u=self.U[:k + 1], d=self.dvals[:k + 1],
+            surfaces=s.surfaces, log=self.ctrl.log, status=self.status,
+            status_time=float(self.t[k]), simulator=name, strategy=s.name, dt=self.dt,
+            delta=s.delta, state_names=self.plant.state_names, extras=extras)
+
+
+def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Disturbance,
+                   x0: np.ndarray, *, t_final: float, dt: float = 1e-3,
+                   divergence_norm: float = 1e9, block: int = 128) -> SimResult:
+    """Fixed-step simulation: rules checked at every ``t_k = k dt``.
+
+    Parameters
+    ----------
+    plant : LinearPlant
+    controller : Controller
+        Reset at ``t = 0`` here.
+    disturbance : Disturbance
+        ``|d| <= plant.d_max`` is checked.
+    x0 : array_like, shape (n,)
+    t_final, dt : float, s
+    divergence_norm : float
+        The run stops with ``Status.DIVERGED`` when ``|x| >`` this (or non-finite).
+    block : int
+        Longest vectorised block of steps.
+
+    Returns
+    -------
+    SimResult
+        ``simulator = "fixed"``.
+    """
+    x0 = _check_inputs(plant, disturbance, x0, t_final, dt)
+    run = _Run(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block)
+    X, U, t, N = run.X, run.U, run.t, run.N
+    u = controller.reset(0.0, x0)
+    k, L = 0, 8
+    while k < N:
+        L = min(L, N - k)
+        Xb = run.map.propagate(X[k], u, run.W[k:k + L])
+        bad = run.diverged_row(Xb)
+        if bad >= 0:
+            X[k + 1:k + bad + 2] = Xb[:bad + 1]
+            U[k:k + bad + 1] = u
+            run.status = Status.DIVERGED
+            return run.finish("fixed", k + bad + 1)
+        res = controller.scan(t[k + 1:k + L + 1], Xb)
+        if res.row < 0:
+            X[k + 1:k + L + 1] = Xb
+            U[k:k + L] = u
+            controller.latch(res.G)
+            k += L
+            L = min(2 * L, run.block)
+            continue
+        j = res.row
+        X[k + 1:k + j + 2] = Xb[:j + 1]
+        U[k:k + j + 1] = u
+        k += j + 1
+        u = controller.trigger(t[k], X[k], res.rule, res.dwell)
+        if not math.isfinite(u):
+            run.status = Status.NAN_CONTROL
+            return run.finish("fixed", k)
+        if controller.capped:
+            run.status = Status.ZENO
+            return run.finish("fixed", k)
+        L = max(4, min(2 * (j + 1), run.block))
+    return run.finish("fixed", N)
+
+
+def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Disturbance,
+                   x0: np.ndarray, *, t_final: float, dt: float = 1e-3,
+                   divergence_norm: float = 1e9, block: int = 128,
+                   xtol: float = 1e-12) -> SimResult:
+    """Event-located simulation: trigger instants found between grid points.
+
+    Same parameters as :func:`simulate_fixed`, plus ``xtol`` (s), the bracketing
+    tolerance on each trigger instant. Returns ``simulator = "exact"``; ``u[k]`` is the
+    input in force at ``t_k``.
+    """
+    x0 = _check_inputs(plant, disturbance, x0, t_final, dt)
+    run = _Run(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block)
+    X, U, t, N, smap = run.X, run.U, run.t, run.N, run.map
+    u = controller.reset(0.0, x0)
+    n_located = 0
+
+    def locate(k_step: int, t_a: float, x_a: np.ndarray, t_b: float, G_b: np.ndarray,
+               latched_before: np.ndarray) -> tuple[float, np.ndarray, str, bool]:
+        """Trigger instant in ``(t_a, t_b]`` within grid step ``k_step``."""
+        nonlocal n_located
+        trig = controller.mode.trigger
+        new = (G_b >= 0) & ~latched_before
+        off = t_a - t[k_step]
+        coef = run.coef[k_step]
+        times = []
+        R = len(trig.rules)
+        seg = smap.segment(x_a, u, coef, off)
+        for r in np.nonzero(new)[0]:
+            rule = trig.all_rules[r]
+
+            def g(tau, rule=rule):
+                return float(rule.guard(np.array([t_a + tau]), seg(tau)[None, :],
+                                        controller.sample)[0])
+
+            h = t_b - t_a
+            if g(0.0) >= 0:
+                tau = 0.0
+            else:
+                tau = scipy.optimize.brentq(g, 0.0, h, xtol=xtol, rtol=4 * np.finfo(float).eps)
+                step = xtol
+                while tau < h and g(tau) < 0:  # land on the side where the rule has fired
+                    tau = min(tau + step, h)
+                    step *= 2
+            n_located += 1
+            times.append((t_a + tau, rule.name))
+        main = [p for p, r in zip(times, np.nonzero(new)[0]) if r < R]
+        esc = [p for p, r in zip(times, np.nonzero(new)[0]) if r >= R]
+        cands = esc[:]
+        if main and (not trig.require_all or latched_before[:R].sum() + len(main) == R):
+            cands.append((max if trig.require_all else min)(main, key=lambda p: p[0]))
+        t_star, name = min(cands, key=lambda p: p[0])
+        dwell = False
+        t_ok = controller.sample.t + controller.min_dwell
+        if controller.min_dwell > 0 and t_star < t_ok:
+            t_star, dwell = min(max(t_ok, t_a), t_b), True
+        if t_b - t_star < _SNAP:
+            t_star = t_b
+        x_star = X_of(k_step, t_a, x_a, t_star)
+        return t_star, x_star, name, dwell
+
+    def X_of(k_step, t_a, x_a, t_s):
+        if t_s == t_a:
+            return x_a.copy()
+        return smap.partial(x_a, u, run.coef[k_step], t_a - t[k_step], t_s - t_a)
+
+    k, L = 0, 8
+    while k < N:
+        L = min(L, N - k)
+        Xb = smap.propagate(X[k], u, run.W[k:k + L])
+        bad = run.diverged_row(Xb)
+        if bad >= 0:
+            X[k + 1:k + bad + 2] = Xb[:bad + 1]
+            U[k:k + bad + 1] = u
+            run.status = Status.DIVERGED
+            return run.finish("exact", k + bad + 1, {"n_located": n_located})
+        res = controller.scan(t[k + 1:k + L + 1], Xb)
+        if res.row < 0:
+            X[k + 1:k + L + 1] = Xb
+            U[k:k + L] = u
+            controller.latch(res.G)
+            k += L
+            L = min(2 * L, run.block)
+            continue
+        j = res.row
+        # accept the grid points before the step that contains the trigger
+        X[k + 1:k + j + 1] = Xb[:j]
+        U[k:k + j] = u
+        controller.latch(res.G[:j])
+        k += j  # the trigger lies in (t_k, t_{k+1}]
+        t_a, x_a = float(t[k]), X[k].copy()
+        G_b = res.G[j]
+        U[k] = u  # the input in force at t_k; a trigger inside the step changes it later
+        while True:
+            latched = controller.latched.copy()
+            t_star, x_star, name, dwell = locate(k, t_a, x_a, float(t[k + 1]), G_b, latched)
+            u = controller.trigger(t_star, x_star, name, dwell)
+            if not math.isfinite(u) or controller.capped:
+                run.status = Status.NAN_CONTROL if not math.isfinite(u) else Status.ZENO
+                return run.finish("exact", k, {"n_located": n_located})
+            if t_star == t[k + 1]:
+                X[k + 1] = x_star
+                break
+            # continue from the off-grid instant to the next grid point with the new u
+            t_a, x_a = t_star, x_star
+            x_b = X_of(k, t_a, x_a, float(t[k + 1]))
+            again = controller.scan(t[k + 1:k + 2], x_b[None, :])
+            if again.row < 0:
+                controller.latch(again.G)
+                X[k + 1] = x_b
+                break
+            G_b = again.G[0]
+        k += 1
+        U[k] = u
+        L = max(4, min(2 * (j + 1), run.block))
+    return run.finish("exact", N, {"n_located": n_located})
+
+
+#: ``name -> simulator``; every simulator takes the same arguments.
+SIMULATORS = {"fixed": simulate_fixed, "exact": simulate_exact}
+
+
+def simulate(plant: LinearPlant, controller: Controller, disturbance: Disturbance,
+             x0: np.ndarray, *, simulator: str = "fixed", **kwargs) -> SimResult:
+    """Dispatch to the linear simulator named ``simulator`` (``fixed`` or ``exact``)."""
+    try:
+        fn = SIMULATORS[simulator]
+    except KeyError:
+        raise ValueError(f"simulator must be one of {sorted(SIMULATORS)} for a linear "
+                         f"plant, got {simulator!r}") from None
+    return fn(plant, controller, disturbance, x0, **kwargs)

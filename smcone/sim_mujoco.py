@@ -1,0 +1,324 @@
+"""Closed loop on the MuJoCo quadrotor pitch axis.
+
+The same :class:`~smcone.strategy.Controller` the linear simulators drive is called once
+per control instant ``t_k = k control_dt``:
+
+1. read ``x_k = (x, ẋ, θ, θ̇, x5)`` from ``qpos``/``qvel``/``act`` (:class:`PitchAxis`);
+2. ``u_k = controller.reset(0, x_0)`` at ``k = 0``, else ``u_k = controller.step(t_k, x_k)``
+   (it checks the trigger rules, triggers internally and returns the held ``u``);
+3. compute the altitude loop's collective ``a_c`` from ``z``, ``ż``, ``θ``;
+4. run ``n_sub = control_dt / timestep`` physics steps; before each one write
+   ``ctrl_rear = a_c + u_k + d(t_j)``, ``ctrl_front = a_c - u_k - d(t_j)`` with the matched
+   disturbance evaluated at the midpoint ``t_j`` of that physics step.
+
+No control callback (``mujoco.set_mjcb_control`` is process-global and breaks
+``mjd_transitionFD`` and model compilation): all state lives in one :class:`MujocoLoop`,
+so several loops can be interleaved in one process. No rerun or matplotlib here.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .disturbances import Disturbance
+from .mujoco_model import DEFAULT_MODEL_PATH, AltitudeGains, PitchAxis, QuadrotorParams, load_model
+from .result import SimResult, Status
+from .strategy import Controller
+
+__all__ = ["MujocoLoop", "simulate_mujoco", "control_substeps", "STATE_NAMES"]
+
+#: Names of the paper's states, in order.
+STATE_NAMES = ("position", "velocity", "pitch", "pitch_rate", "actuator")
+
+
+def control_substeps(control_dt: float, timestep: float) -> int:
+    """Number of physics steps per control period.
+
+    Raises
+    ------
+    ValueError
+        ``control_dt`` is not a positive integer multiple of ``timestep`` (relative
+        tolerance 1e-9).
+    """
+    if not (control_dt > 0 and math.isfinite(control_dt)):
+        raise ValueError(f"control_dt must be a positive number, got {control_dt}")
+    ratio = control_dt / timestep
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * ratio:
+        raise ValueError(f"Control timestep ({control_dt}) must be an integer multiple of "
+                         f"physics timestep ({timestep})")
+    return n
+
+
+class MujocoLoop:
+    """One closed-loop run on the MuJoCo pitch axis, advanced one control period at a time.
+
+    Parameters are those of :func:`simulate_mujoco`. Use :meth:`run` for the whole run, or
+    :meth:`step` to advance one control period (e.g. to interleave several runs) and then
+    :meth:`result`. The loop owns its ``MjData``; the ``MjModel`` is only read, so it may be
+    shared between loops.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    data : mujoco.MjData
+    axis : PitchAxis
+    n_sub : int
+        Physics steps per control period.
+    n_steps : int
+        Control periods to ``t_final``.
+    status : Status or None
+        None while running.
+    """
+
+    _CHUNK = 4096  # control periods per vectorised disturbance evaluation
+
+    def __init__(self, controller: Controller, disturbance: Disturbance, x0: np.ndarray, *,
+                 t_final: float, control_dt: float = 1e-3, model: mujoco.MjModel | None = None,
+                 params: QuadrotorParams | None = None, z0: float = 1.0,
+                 altitude_gains: AltitudeGains | None = None, divergence_norm: float = 1e9,
+                 record_every: int = 1, model_path: str | Path | None = None) -> None:
+        if model is None:
+            model_path = DEFAULT_MODEL_PATH if model_path is None else model_path
+            model = load_model(model_path)
+        self.model = model
+        self.model_path = "" if model_path is None else str(model_path)
+        self.axis = PitchAxis(model, params=params)
+        self.controller = controller
+        self.disturbance = disturbance
+        self.gains = AltitudeGains() if altitude_gains is None else altitude_gains
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        plant = controller.strategy.surfaces.plant
+        if x0.shape != (5,) or plant.n != 5:
+            raise ValueError(f"x0 and the controller's plant must have 5 states "
+                             f"{STATE_NAMES}, got x0 of shape {x0.shape} and n = {plant.n}")
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be finite, got {x0}")
+        if disturbance.peak > plant.d_max:
+            raise ValueError(f"disturbance peak {disturbance.peak} exceeds the plant's bound "
+                             f"d_max = {plant.d_max}")
+        if not (t_final > 0 and math.isfinite(t_final)):
+            raise ValueError(f"t_final must be a positive number, got {t_final}")
+        if not divergence_norm > 0:
+            raise ValueError(f"divergence_norm must be > 0, got {divergence_norm}")
+        if int(record_every) != record_every or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every}")
+        self.n_sub = control_substeps(control_dt, float(model.opt.timestep))
+        self.control_dt = float(control_dt)
+        self.h = float(model.opt.timestep)
+        self.n_steps = int(math.floor(t_final / control_dt + 1e-9))
+        if self.n_steps < 1:
+            raise ValueError(f"t_final ({t_final}) must be at least one control period "
+                             f"({control_dt})")
+        self.t_final = self.n_steps * self.control_dt
+        self.x0 = x0
+        self.z0 = float(z0)
+        self.divergence_norm = float(divergence_norm)
+        self.record_every = int(record_every)
+
+        # The disturbance is evaluated vectorised, in chunks of control periods: at the
+        # physics-step midpoints (applied) and at the control instants (recorded).
+        self._d_ctrl = np.asarray(disturbance(np.arange(self.n_steps + 1) * self.control_dt),
+                                  dtype=float)
+
+        # Preallocated records (one extra row for an off-grid stop with record_every > 1).
+        n_rec = self.n_steps // self.record_every + 2
+        self._t = np.empty(n_rec)
+        self._x = np.empty((n_rec, 5))
+        self._u = np.empty(n_rec)
+        self._d = np.empty(n_rec)
+        self._qpos = np.empty((n_rec, model.nq))
+        self._qvel = np.empty((n_rec, model.nv))
+        self._act = np.empty((n_rec, model.na))
+        self._coll = np.empty(n_rec)
+        self._n_rec = 0
+
+        self.data = mujoco.MjData(model)
+        self.status: Status | None = None
+        self.status_time = math.nan
+        self._gen = self._loop()
+
+    # -- driving --------------------------------------------------------------------------
+    def step(self) -> bool:
+        """Advance one control period; return False once the run has ended."""
+        if self.status is not None:
+            return False
+        next(self._gen, None)
+        return self.status is None
+
+    def run(self) -> SimResult:
+        """Run to the end (or the stop) and return the result."""
+        for _ in self._gen:
+            pass
+        return self.result()
+
+    def _loop(self):
+        # Hot loop: everything local. The state read and the altitude law are inlined
+        # copies of PitchAxis.state / PitchAxis.collective / PitchAxis.apply (checked
+        # against them in tests/test_mujoco_loop.py); they cost ~1 us of the ~2 us per
+        # physics step here.
+        m, d, axis, ctrl = self.model, self.data, self.axis, self.controller
+        mujoco.mj_resetData(m, d)
+        axis.set_state(d, self.x0, z=self.z0)
+        qpos, qvel, act, uc = d.qpos, d.qvel, d.act, d.ctrl
+        iqx, iqz, iqp = axis.qadr_x, axis.qadr_z, axis.qadr_pitch
+        ivx, ivz, ivp = axis.vadr_x, axis.vadr_z, axis.vadr_pitch
+        iar, iaf, icr, icf = axis.actadr_rear, axis.actadr_front, axis.act_rear, axis.act_front
+        p, g = axis.params, self.gains
+        k_coll = p.mass / (2.0 * p.K_m)
+        grav, kp, kd, cos_min, z_ref = p.g, g.kp, g.kd, g.cos_min, self.z0
+        mj_step, cos, isfinite = mujoco.mj_step, math.cos, math.isfinite
+        n_sub, dt = self.n_sub, self.control_dt
+        d_ctrl, dist, h, chunk = self._d_ctrl, self.disturbance, self.h, self._CHUNK
+        sub_mid = (np.arange(n_sub) + 0.5) * h
+        T, X, U, D, Q, V, ACT, C = (self._t, self._x, self._u, self._d, self._qpos,
+                                    self._qvel, self._act, self._coll)
+        lim2 = self.divergence_norm ** 2
+        every, n_steps = self.record_every, self.n_steps
+        x = np.empty(5)
+        i = 0
+        for k in range(n_steps + 1):
+            t = k * dt
+            x1, x2, x3, x4 = qpos[iqx], qvel[ivx], qpos[iqp], qvel[ivp]
+            x5 = 0.5 * (act[iar] - act[iaf])
+            x[0], x[1], x[2], x[3], x[4] = x1, x2, x3, x4, x5
+            n2 = x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5
+            status = None
+            if not n2 <= lim2:  # also catches NaN
+                status, u = Status.DIVERGED, ctrl.u
+            else:
+                u = ctrl.reset(t, x) if k == 0 else ctrl.step(t, x)
+                if not isfinite(u):
+                    status = Status.NAN_CONTROL
+                elif ctrl.capped:
+                    status = Status.ZENO
+                elif k == n_steps:
+                    status = Status.COMPLETE
+            c = cos(x3)
+            if c < cos_min:
+                c = cos_min
+            a_c = k_coll * (grav + kp * (z_ref - qpos[iqz]) - kd * qvel[ivz]) / c
+            if k % every == 0 or status is not None:
+                T[i] = t
+                X[i] = x
+                U[i] = u
+                D[i] = d_ctrl[k]
+                Q[i] = qpos
+                V[i] = qvel
+                ACT[i] = act
+                C[i] = a_c
+                i += 1
+                self._n_rec = i
+            if status is not None:
+                self.status, self.status_time = status, t
+                return
+            if k % chunk == 0:
+                ks = np.arange(k, min(k + chunk, n_steps))
+                ds = np.asarray(dist(ks[:, None] * dt + sub_mid[None, :]), dtype=float)
+                d_const = np.all(ds == ds[:, :1], axis=1).tolist()
+                d_sub = ds.tolist()
+            row = d_sub[k % chunk]
+            if d_const[k % chunk]:
+                v = u + row[0]
+                uc[icr] = a_c + v
+                uc[icf] = a_c - v
+                mj_step(m, d, nstep=n_sub)
+            else:
+                for j in range(n_sub):
+                    v = u + row[j]
+                    uc[icr] = a_c + v
+                    uc[icf] = a_c - v
+                    mj_step(m, d)
+            yield k
+
+    # -- output ---------------------------------------------------------------------------
+    def result(self) -> SimResult:
+        """The :class:`SimResult` of the run so far (status must be set: run or step to the
+        end first)."""
+        if self.status is None:
+            raise RuntimeError("the run has not ended: call run() or step() until it "
+                               "returns False")
+        n = self._n_rec
+        ctrl = self.controller
+        qpos = self._qpos[:n].copy()
+        extras = {
+            "qpos": qpos, "qvel": self._qvel[:n].copy(), "act": self._act[:n].copy(),
+            "z": qpos[:, self.axis.qadr_z].copy(),
+            "collective": self._coll[:n].copy(),
+            "model_path": self.model_path,
+            "timestep": self.h, "n_sub": self.n_sub,
+            "integrator": mujoco.mjtIntegrator(int(self.model.opt.integrator)).name,
+            "z_ref": self.z0, "altitude_gains": self.gains,
+            "params": self.axis.params, "record_every": self.record_every,
+        }
+        return SimResult.from_run(
+            t=self._t[:n].copy(), x=self._x[:n].copy(), u=self._u[:n].copy(),
+            d=self._d[:n].copy(), surfaces=ctrl.strategy.surfaces, log=ctrl.log,
+            status=self.status, status_time=self.status_time, simulator="mujoco",
+            strategy=ctrl.strategy.name, dt=self.control_dt * self.record_every,
+            delta=ctrl.strategy.delta, state_names=STATE_NAMES, extras=extras)
+
+
+def simulate_mujoco(controller: Controller, disturbance: Disturbance, x0: np.ndarray, *,
+                    t_final: float, control_dt: float = 1e-3,
+                    model: mujoco.MjModel | None = None, params: QuadrotorParams | None = None,
+                    z0: float = 1.0, altitude_gains: AltitudeGains | None = None,
+                    divergence_norm: float = 1e9, record_every: int = 1,
+                    model_path: str | Path | None = None) -> SimResult:
+    """Run the event-triggered loop on the MuJoCo quadrotor pitch axis.
+
+    Parameters
+    ----------
+    controller : Controller
+        Its strategy's plant must have 5 states (the paper's (33)); reset here.
+    disturbance : Disturbance
+        Matched disturbance added to ``u`` at the pitch actuator, evaluated at every
+        physics step's midpoint; ``peak`` must not exceed the plant's ``d_max``.
+    x0 : array_like, shape (5,)
+        ``(x, ẋ, θ, θ̇, x5)`` at ``t = 0``; the body starts at altitude ``z0`` at rest
+        vertically, the collective activation at hover.
+    t_final : float, s
+        Rounded down to a whole number of control periods.
+    control_dt : float, s
+        Control period; an integer multiple of ``model.opt.timestep``.
+    model : mujoco.MjModel, optional
+        Default: the bundled ``models/quadrotor_pitch.xml`` (or ``model_path``).
+    params : QuadrotorParams, optional
+        What the altitude loop assumes (mass, ``K_m``, ``g``); default read from the model.
+    z0 : float, m
+        Initial and reference altitude.
+    altitude_gains : AltitudeGains, optional
+    divergence_norm : float
+        Stop with ``Status.DIVERGED`` when ``|x| > divergence_norm`` or ``x`` is not finite.
+    record_every : int
+        Record every ``record_every``-th control instant (and the last one). The controller
+        runs at every instant regardless; ``SimResult.dt`` is the recording interval.
+    model_path : str or Path, optional
+        MJCF file to load when ``model`` is None; stored in ``extras["model_path"]``.
+
+    Returns
+    -------
+    SimResult
+        ``simulator = "mujoco"``; ``u[k]`` is the held input on ``[t_k, t_{k+1})``,
+        ``d[k] = d(t_k)``. Arrays stop at ``status_time``. ``extras``: ``qpos`` (N, nq),
+        ``qvel`` (N, nv), ``act`` (N, na), ``z`` (N,), ``collective`` (N,) (the altitude
+        loop's command), ``model_path``, ``timestep``, ``n_sub``, ``integrator``,
+        ``z_ref``, ``altitude_gains``, ``params``, ``record_every``.
+
+    Raises
+    ------
+    ValueError
+        ``control_dt`` not an integer multiple of the physics timestep; disturbance peak
+        above ``d_max``; bad ``x0``, ``t_final``, ``divergence_norm`` or ``record_every``.
+    ModelError
+        The model lacks the pitch-axis joints, actuators or sites.
+    """
+    loop = MujocoLoop(controller, disturbance, x0, t_final=t_final, control_dt=control_dt,
+                      model=model, params=params, z0=z0, altitude_gains=altitude_gains,
+                      divergence_norm=divergence_norm, record_every=record_every,
+                      model_path=model_path)
+    return loop.run()

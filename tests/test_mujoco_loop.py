@@ -1,0 +1,203 @@
+"""The closed loop on the MuJoCo pitch axis (smcone.sim_mujoco)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+import scipy.linalg
+
+from smcone.disturbances import Sinusoid, Zero
+from smcone.mujoco_model import AltitudeGains, PitchAxis, QuadrotorParams, load_model
+from smcone.plant import LinearPlant
+from smcone.result import SimResult, Status
+from smcone.sim_mujoco import STATE_NAMES, MujocoLoop, control_substeps, simulate_mujoco
+from smcone.strategy import Controller, StrategyParams, build_strategy
+from smcone.surfaces import SlidingSurfaces
+
+A, B = QuadrotorParams().linear_matrices()
+PLANT = LinearPlant(A, B, d_max=0.5, state_names=STATE_NAMES)
+SURF = SlidingSurfaces(PLANT, c=[0.08, 0.37, 1.89, 1.83, 1], c_hat=[0.14, 0.3, 3, 0.84, 1],
+                       c_check=[0.08, 0.97, 2.01, 0.79, 1])
+# Example 3's parameters; milder gains for the runs that must stay near hover.
+PAPER = StrategyParams(n=26, sigma=32, beta=169, nu=643, k0=915, k1=35, K=915,
+                       delta=643 / np.linalg.norm(A, 2))
+MILD = StrategyParams(n=26, sigma=32, beta=169, nu=5, k0=30, k1=1, K=30, delta=0.05,
+                      period=1e-3)
+DIST = Sinusoid(amplitude=0.5, omega=0.08 * np.pi, phase=np.pi / 2)
+X_SMALL = np.array([0.05, 0.0, 0.02, 0.0, 0.0])
+
+
+def controller(name="band", params=MILD, **kw):
+    return Controller(build_strategy(name, PLANT, SURF, params), **kw)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+class TestArguments:
+    def test_control_dt_not_a_multiple(self, model):
+        with pytest.raises(ValueError, match=r"Control timestep \(0\.0011\) must be an integer "
+                                             r"multiple of physics timestep \(0\.00025\)"):
+            simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.1, control_dt=0.0011,
+                            model=model)
+
+    def test_control_substeps(self):
+        assert control_substeps(1e-3, 0.00025) == 4
+        assert control_substeps(3e-3, 1e-3) == 3
+        with pytest.raises(ValueError):
+            control_substeps(1e-4, 2.5e-4)
+
+    def test_disturbance_above_d_max(self, model):
+        with pytest.raises(ValueError, match=r"disturbance peak 0\.6 exceeds .* d_max = 0\.5"):
+            simulate_mujoco(controller(), Sinusoid(amplitude=0.6, omega=1.0), X_SMALL,
+                            t_final=0.1, model=model)
+
+    def test_bad_x0(self, model):
+        with pytest.raises(ValueError, match="5 states"):
+            simulate_mujoco(controller(), DIST, np.zeros(4), t_final=0.1, model=model)
+
+    def test_unknown_keyword(self, model):
+        with pytest.raises(TypeError):
+            simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.1, model=model, dt=1e-3)
+
+
+class TestRun:
+    def test_short_run_shapes(self, model):
+        r = simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.2, model=model)
+        assert isinstance(r, SimResult)
+        assert r.simulator == "mujoco" and r.strategy == "band"
+        assert r.status is Status.COMPLETE and r.status_time == pytest.approx(0.2)
+        N = 201
+        assert r.t.shape == (N,) and r.x.shape == (N, 5)
+        assert r.u.shape == r.d.shape == r.s.shape == r.in_practical_cone.shape == (N,)
+        np.testing.assert_allclose(r.t, 1e-3 * np.arange(N), rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(r.x[0], X_SMALL)
+        np.testing.assert_allclose(r.d, DIST(r.t), rtol=0, atol=0)
+        assert r.extras["qpos"].shape == (N, 3) and r.extras["qvel"].shape == (N, 3)
+        assert r.extras["act"].shape == (N, 2) and r.extras["z"].shape == (N,)
+        assert r.extras["n_sub"] == 4 and r.extras["model_path"] == ""
+        assert r.state_names == STATE_NAMES
+        assert r.trigger_times[0] == 0.0 and r.n_triggers > 0
+        assert np.all(np.isfinite(r.x)) and np.abs(r.extras["z"] - 1.0).max() < 1e-3
+
+    def test_record_every(self, model):
+        full = simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.1, model=model)
+        thin = simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.1, model=model,
+                               record_every=10)
+        np.testing.assert_array_equal(thin.t, full.t[::10])
+        np.testing.assert_array_equal(thin.x, full.x[::10])
+        np.testing.assert_array_equal(thin.trigger_times, full.trigger_times)
+        assert thin.dt == pytest.approx(1e-2)
+
+    def test_recorded_state_matches_pitch_axis_map(self, model):
+        # The loop's inlined state read and altitude law against PitchAxis.
+        r = simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.2, model=model)
+        axis = PitchAxis(model)
+        d = mujoco.MjData(model)
+        gains = AltitudeGains()
+        for k in range(0, len(r.t), 37):
+            d.qpos[:], d.qvel[:], d.act[:] = (r.extras[f][k] for f in ("qpos", "qvel", "act"))
+            np.testing.assert_array_equal(axis.state(d), r.x[k])
+            assert axis.collective(d, 1.0, gains) == pytest.approx(r.extras["collective"][k],
+                                                                   rel=1e-14)
+
+    def test_no_control_callback_left(self, model):
+        simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.01, model=model)
+        assert mujoco.get_mjcb_control() is None
+
+    def test_default_model_path(self):
+        r = simulate_mujoco(controller(), Zero(), X_SMALL, t_final=0.01)
+        assert r.extras["model_path"].endswith("quadrotor_pitch.xml")
+
+
+class TestStatus:
+    def test_diverged_at_start(self, model):
+        r = simulate_mujoco(controller(), DIST, X_SMALL, t_final=0.1, model=model,
+                            divergence_norm=0.01)
+        assert r.status is Status.DIVERGED and r.status_time == 0.0
+        assert r.t.shape == (1,)
+
+    def test_zeno_cap(self, model):
+        r = simulate_mujoco(controller("periodic", max_triggers=5), DIST, X_SMALL,
+                            t_final=0.1, model=model)
+        assert r.status is Status.ZENO
+        assert r.status_time == pytest.approx(5e-3)
+        assert len(r.t) == 6 and len(r.trigger_times) == 6
+
+    def test_nan_control(self, model):
+        class NanAfter(Controller):
+            def step(self, t, x):
+                return float("nan") if t > 0.0045 else super().step(t, x)
+
+        c = NanAfter(build_strategy("band", PLANT, SURF, MILD))
+        r = simulate_mujoco(c, DIST, X_SMALL, t_final=0.1, model=model)
+        assert r.status is Status.NAN_CONTROL
+        assert r.status_time == pytest.approx(5e-3) and np.isnan(r.u[-1])
+
+
+class TestDeterminism:
+    def test_interleaved_runs_are_bit_identical(self, model):
+        # Two loops sharing one MjModel, advanced alternately one control period at a
+        # time, against each run alone.
+        setups = [("band", MILD, X_SMALL, DIST),
+                  ("practical_cone", PAPER, np.array([0.1, 0, 0.05, 0, 0]), Zero())]
+
+        def make(i):
+            name, params, x0, dist = setups[i]
+            return MujocoLoop(controller(name, params), dist, x0, t_final=0.3, model=model)
+
+        alone = [make(i).run() for i in range(2)]
+        loops = [make(0), make(1)]
+        running = [True, True]
+        while any(running):
+            for i, lp in enumerate(loops):
+                if running[i]:
+                    running[i] = lp.step()
+        for a, lp in zip(alone, loops, strict=True):
+            b = lp.result()
+            assert a.status == b.status
+            for f in ("t", "x", "u", "d", "trigger_times"):
+                np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+            for f in ("qpos", "qvel", "act"):
+                np.testing.assert_array_equal(a.extras[f], b.extras[f])
+
+    def test_result_before_end_raises(self, model):
+        lp = MujocoLoop(controller(), DIST, X_SMALL, t_final=0.1, model=model)
+        lp.step()
+        with pytest.raises(RuntimeError, match="has not ended"):
+            lp.result()
+
+
+class TestAgainstLinearModel:
+    def test_small_pitch_matches_linear_zoh(self, model):
+        # Open-loop check of the state map: feed the recorded u and d into the exact ZOH
+        # discretisation of (36) and compare. Differences, all O(h) or O(theta^3):
+        #  * x5: both exact (filterexact) for u; d is held at physics-step midpoints in
+        #    MuJoCo and at control-period midpoints here. Against the lag kernel
+        #    exp(-omega s) that costs ~omega^2 |d'| dt^3 / 12 per period, settling at
+        #    omega |d'| dt^2 / 12 = 3.7e-7 (|d'| <= 0.5 * 0.08 pi): bound 1e-6.
+        #  * pitch rate: semi-implicit Euler with actearly integrates theta'' = 80 x5 by the
+        #    right rectangle rule; the sum telescopes to 80 (h / 2) (x5(t) - x5(0)), so the
+        #    error is bounded by 80 h / 2 max|x5| and does not accumulate.
+        #  * x, xdot, theta: that error integrated, plus tan(theta) - theta ~ theta^3 / 3:
+        #    5e-3 of each state's range with theta <= 0.05 rad.
+        r = simulate_mujoco(controller(), DIST, X_SMALL, t_final=3.0, model=model)
+        assert np.abs(r.x[:, 2]).max() < 0.05
+        dt, h = 1e-3, model.opt.timestep
+        M = np.zeros((6, 6))
+        M[:5, :5], M[:5, 5] = A * dt, B * dt
+        E = scipy.linalg.expm(M)
+        Ad, Bd = E[:5, :5], E[:5, 5]
+        v = r.u + DIST(r.t + dt / 2)
+        X = np.empty_like(r.x)
+        X[0] = r.x[0]
+        for k in range(len(r.t) - 1):
+            X[k + 1] = Ad @ X[k] + Bd * v[k]
+        err = np.abs(X - r.x).max(axis=0)
+        scale = np.abs(r.x).max(axis=0)
+        assert err[4] < 1e-6
+        assert err[3] <= 80 * h / 2 * np.abs(r.x[:, 4]).max() * 1.1 + 1e-9
+        assert np.all(err[:3] <= 5e-3 * scale[:3]), (err, scale)

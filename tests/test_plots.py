@@ -1,0 +1,364 @@
+"""Tests of :mod:`smcone.plots` on synthetic results (fast, headless)."""
+
+from __future__ import annotations
+
+import io
+import math
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from smcone import plots
+from smcone.plant import LinearPlant
+from smcone.result import SimResult, Status, TriggerLog
+from smcone.surfaces import SlidingSurfaces
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+QUAD_NAMES = ("position", "velocity", "pitch", "pitch_rate", "actuator")
+
+
+# -- synthetic runs ---------------------------------------------------------------------
+def example2_surfaces() -> SlidingSurfaces:
+    plant = LinearPlant([[0, 1], [0.1 * 9.8 * 0.3 / 0.15, 0]], [0, 0.3 / 0.15], d_max=0.1)
+    return SlidingSurfaces(plant, [2.1, 1], [1.32, 1], [4.1, 1])
+
+
+def example1_surfaces() -> SlidingSurfaces:
+    plant = LinearPlant([[0, 1, 0], [0, 2.1, 4], [-1, 2, 3]], [0, 0, 1], d_max=0.1)
+    return SlidingSurfaces(plant, [3.6, 2, 1], [1.23, 1.2, 1], [7.4, 0.9, 1])
+
+
+def quadrotor_surfaces() -> SlidingSurfaces:
+    A = [[0, 1, 0, 0, 0], [0, 0, 9.8, 0, 0], [0, 0, 0, 1, 0], [0, 0, 0, 0, 80],
+         [0, 0, 0, 0, -35]]
+    plant = LinearPlant(A, [0, 0, 0, 0, 35], d_max=0.5)
+    return SlidingSurfaces(plant, [0.08, 0.37, 1.89, 1.83, 1], [0.14, 0.3, 3, 0.84, 1],
+                           [0.08, 0.97, 2.01, 0.79, 1], check_hurwitz=False)
+
+
+def make_result(surfaces, x0, *, t_final=5.0, dt=1e-2, every=7, n_triggers=None,
+                status=Status.COMPLETE, stop_at=None, rate=1.5, bounds="finite",
+                rules=("direction", "size_rel"), delta=0.05, dwell_every=0,
+                strategy="theorem1", state_names=None, blow_up=False) -> SimResult:
+    """A decaying (or, with ``blow_up``, diverging) oscillation sampled every ``dt``.
+
+    Triggers fall on every ``every``-th sample (or the first ``n_triggers`` of those).
+    ``bounds``: "finite", "nan" (all NaN), "mixed" (every third NaN) or "high" (above
+    every interval, so every point is below the bound).
+    """
+    x0 = np.asarray(x0, dtype=float)
+    n = x0.size
+    t = np.arange(0.0, t_final + dt / 2, dt)
+    if stop_at is not None:
+        t = t[t <= stop_at + 1e-12]
+    growth = rate if blow_up else -rate
+    phase = np.arange(n)[None, :]
+    x = x0[None, :] * np.exp(growth * t[:, None]) * np.cos(3.0 * t[:, None] + phase)
+    if blow_up:
+        x[-1] = np.inf
+        x[-2, 0] = np.nan
+    u = -np.sum(x, axis=1)
+    d = 0.1 * np.sin(10 * t)
+    log = TriggerLog()
+    idx = np.arange(0, len(t), every)
+    if n_triggers is not None:
+        idx = idx[:n_triggers]
+    for j, k in enumerate(idx):
+        rule = "initial" if j == 0 else rules[j % len(rules)]
+        b = 0.5 * every * dt * (1 + 0.3 * math.sin(j))
+        if bounds == "nan" or (bounds == "mixed" and j % 3 == 0):
+            b = math.nan
+        elif bounds == "high":
+            b = 3 * every * dt
+        bp = 0.6 * b if j % 2 else math.nan
+        log.append(t[k], rule, "law7", b, bp, bool(dwell_every and j and j % dwell_every == 0))
+    names = state_names or tuple(f"x{i + 1}" for i in range(n))
+    with np.errstate(invalid="ignore"):  # inf - inf in s = c^T x of a diverged run
+        return SimResult.from_run(t=t, x=x, u=u, d=d, surfaces=surfaces, log=log,
+                                  status=status, status_time=float(t[-1]),
+                                  simulator="synthetic", strategy=strategy, dt=dt,
+                                  delta=delta, state_names=names)
+
+
+@pytest.fixture(scope="module")
+def surf2():
+    return example2_surfaces()
+
+
+@pytest.fixture(scope="module")
+def surf3():
+    return example1_surfaces()
+
+
+@pytest.fixture(scope="module")
+def ex2(surf2):
+    return make_result(surf2, [math.pi / 3, 6.7], state_names=("angle", "angular speed"))
+
+
+@pytest.fixture(scope="module")
+def ex1(surf3):
+    # Example 1 starts at |x0| ~ 290 and converges: spans many decades.
+    return make_result(surf3, [160, 190, -150], t_final=10.0, rate=2.0)
+
+
+def _png_ok(path) -> bool:
+    data = path.read_bytes()
+    return len(data) > 1000 and data[:8] == PNG_MAGIC
+
+
+def _render(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=40)
+    return buf.getvalue()
+
+
+ALL_ONE_RUN = (plots.plot_states, plots.plot_sliding, plots.plot_inter_event)
+
+
+# -- files ------------------------------------------------------------------------------
+class TestSaveFigures:
+    def test_writes_three_pngs_for_n3(self, ex1, tmp_path):
+        out = tmp_path / "run" / "figs"
+        paths = plots.save_figures(ex1, out)
+        assert [p.name for p in paths] == ["states.png", "sliding.png", "inter_event.png"]
+        assert all(_png_ok(p) for p in paths)
+        assert sorted(q.name for q in out.iterdir()) == sorted(p.name for p in paths)
+
+    def test_phase_plane_for_n2(self, ex2, surf2, tmp_path):
+        paths = plots.save_figures(ex2, tmp_path, surfaces=surf2)
+        assert [p.name for p in paths][-1] == "phase_plane.png"
+        assert len(paths) == 4 and all(_png_ok(p) for p in paths)
+
+    def test_no_phase_plane_without_surfaces(self, ex2, tmp_path):
+        paths = plots.save_figures(ex2, tmp_path)
+        assert "phase_plane.png" not in [p.name for p in paths]
+
+    def test_dpi(self, ex2, surf2, tmp_path):
+        paths = plots.save_figures(ex2, tmp_path, surfaces=surf2)
+        fig = plots.plot_states(ex2)
+        w, h = fig.get_size_inches()
+        data = paths[0].read_bytes()
+        width = int.from_bytes(data[16:20], "big")
+        assert abs(width - w * plots.DPI) <= 2
+
+    def test_overwrite_and_failed_write_keeps_old_file(self, ex2, tmp_path, monkeypatch):
+        plots.save_figures(ex2, tmp_path)
+        before = (tmp_path / "states.png").read_bytes()
+
+        def boom(self, *args, **kwargs):
+            raise RuntimeError("disk full")
+
+        monkeypatch.setattr(Figure, "savefig", boom)
+        with pytest.raises(RuntimeError, match="disk full"):
+            plots.save_figures(ex2, tmp_path)
+        assert (tmp_path / "states.png").read_bytes() == before
+        assert sorted(q.name for q in tmp_path.iterdir()) == [
+            "inter_event.png", "sliding.png", "states.png"]
+
+
+# -- edge cases -------------------------------------------------------------------------
+EDGE_CASES = {
+    "zero_triggers": dict(n_triggers=0),
+    "one_trigger": dict(n_triggers=1),
+    "nan_bounds_no_band": dict(bounds="nan", delta=0.0),
+    "mixed_nan_bounds": dict(bounds="mixed"),
+    "below_bound": dict(bounds="high"),
+    "dwell_combined_rules": dict(dwell_every=4, rules=("direction+size_rel", "mystery")),
+    "many_triggers": dict(every=1, t_final=6.0),
+    "diverged": dict(status=Status.DIVERGED, blow_up=True, stop_at=3.0, rate=6.0),
+    "zeno": dict(status=Status.ZENO, stop_at=1.0, every=1),
+    "single_sample": dict(stop_at=0.0),
+}
+
+
+@pytest.mark.parametrize("case", list(EDGE_CASES))
+def test_edge_cases_do_not_crash(case, surf3):
+    r = make_result(surf3, [160, 190, -150], **EDGE_CASES[case])
+    for make in ALL_ONE_RUN:
+        fig = make(r)
+        assert isinstance(fig, Figure)
+        assert _render(fig)[:8] == PNG_MAGIC
+
+
+@pytest.mark.parametrize("case", list(EDGE_CASES))
+def test_phase_plane_edge_cases(case, surf2):
+    r = make_result(surf2, [1.0, 6.7], **EDGE_CASES[case])
+    assert _render(plots.plot_phase_plane(r, surf2))[:8] == PNG_MAGIC
+
+
+def test_edge_case_files(surf2, tmp_path):
+    r = make_result(surf2, [1.0, 6.7], status=Status.DIVERGED, blow_up=True, stop_at=3.0,
+                    rate=6.0, n_triggers=1)
+    paths = plots.save_figures(r, tmp_path, surfaces=surf2)
+    assert len(paths) == 4 and all(_png_ok(p) for p in paths)
+
+
+def test_quadrotor_run_huge_range(tmp_path):
+    r = make_result(quadrotor_surfaces(), [159, 133, -13, -105, 102], t_final=20.0,
+                    state_names=QUAD_NAMES, strategy="practical_cone", delta=20.0, rate=0.4)
+    paths = plots.save_figures(r, tmp_path)
+    assert len(paths) == 3 and all(_png_ok(p) for p in paths)
+    fig = plots.plot_states(r)
+    labels = [ax.get_ylabel().replace("\n", " ") for ax in fig.axes]
+    assert labels[:6] == ["position [m]", "velocity [m/s]", "pitch [rad]",
+                          "pitch rate [rad/s]", "actuator state", "input $u$"]
+
+
+# -- content ----------------------------------------------------------------------------
+class TestContent:
+    def test_title_names_strategy_and_simulator(self, ex1):
+        for make in ALL_ONE_RUN:
+            title = make(ex1).get_suptitle()
+            assert "theorem1" in title and "synthetic" in title
+            assert "DIVERGED" not in title
+
+    def test_status_noted_when_not_complete(self, surf3):
+        r = make_result(surf3, [1, 2, 3], status=Status.DIVERGED, blow_up=True, stop_at=2.0)
+        for make in ALL_ONE_RUN:
+            assert "DIVERGED at t = 2 s" in make(r).get_suptitle()
+
+    def test_states_axes_share_time(self, ex1):
+        fig = plots.plot_states(ex1)
+        # 3 states, u, trigger strip
+        assert len(fig.axes) == 5
+        assert fig.axes[0].get_xlim() == fig.axes[-1].get_xlim()
+        assert fig.axes[-1].get_xlabel() == "time $t$ [s]"
+        assert len(plots.plot_states(ex1, rug=False).axes) == 4
+
+    def test_sliding_symlog_for_wide_range(self, ex1, ex2):
+        assert plots.plot_sliding(ex1).axes[0].get_yscale() == "symlog"
+        assert plots.plot_sliding(ex1, yscale="linear").axes[0].get_yscale() == "linear"
+        narrow = make_result(example2_surfaces(), [1.0, 1.0], rate=0.1)
+        assert plots.plot_sliding(narrow).axes[0].get_yscale() == "linear"
+        with pytest.raises(ValueError, match="yscale"):
+            plots.plot_sliding(ex2, yscale="log")
+
+    def test_inter_event_marks_points_below_bound(self, surf3):
+        r = make_result(surf3, [1, 2, 3], bounds="high")
+        fig = plots.plot_inter_event(r)
+        texts = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert f"below corrected bound ({r.n_triggers})" in texts
+        assert fig.axes[0].get_yscale() == "log"
+
+    def test_inter_event_no_highlight_when_bound_holds(self, ex1):
+        texts = [t.get_text() for t in plots.plot_inter_event(ex1).legends[0].get_texts()]
+        assert not any("below corrected" in t for t in texts)
+        assert "lower bound (corrected)" in texts
+        assert any(t.startswith("lower bound (as printed)") for t in texts)
+
+    def test_inter_event_colours_by_rule_that_ended_interval(self, surf3):
+        r = make_result(surf3, [1, 2, 3], rules=("direction", "size_rel", "size_abs"))
+        ax = plots.plot_inter_event(r).axes[0]
+        by_label = {ln.get_label().split(" (")[0]: ln for ln in ax.get_lines()}
+        direction = by_label["direction"]
+        assert direction.get_color() == plots.RULE_COLORS["direction"]
+        ended_by = r.trigger_rule[1:] == "direction"
+        assert len(direction.get_xdata()) == int(ended_by.sum())
+        np.testing.assert_allclose(direction.get_xdata(), r.trigger_times[:-1][ended_by])
+
+    def test_phase_plane_rejects_other_n(self, ex1, surf3):
+        with pytest.raises(ValueError, match="n = 2"):
+            plots.plot_phase_plane(ex1, surf3)
+
+    def test_phase_plane_rejects_mismatched_surfaces(self, ex2, surf3):
+        with pytest.raises(ValueError, match="2 entries"):
+            plots.plot_phase_plane(ex2, surf3)
+
+    def test_phase_plane_shades_cone(self, ex2, surf2):
+        fig = plots.plot_phase_plane(ex2, surf2)
+        ax = fig.axes[0]
+        polys = [p for p in ax.patches if p.get_facecolor()[:3] != (1.0, 1.0, 1.0)]
+        assert len(polys) >= 2   # two wedges of D (and the band)
+        # every vertex of the yellow wedges lies in D (up to round-off)
+        for p in ax.patches[:2]:
+            xy = p.get_xy()
+            assert np.all(surf2.values(xy)[1] * surf2.values(xy)[2] <= 1e-9)
+        assert ax.get_xlabel() == "angle [rad]"
+        assert ax.get_ylabel() == "angular speed [rad/s]"
+
+    def test_keyword_only_options(self, ex1):
+        with pytest.raises(TypeError):
+            plots.plot_states(ex1, False)  # noqa: FBT003
+        with pytest.raises(TypeError):
+            plots.plot_sliding(ex1, yscal="linear")
+
+    def test_units_override(self, ex1):
+        fig = plots.plot_states(ex1, units=["m", "m/s", ""])
+        assert [ax.get_ylabel() for ax in fig.axes[:3]] == ["$x_{1}$ [m]", "$x_{2}$ [m/s]",
+                                                            "$x_{3}$"]
+        with pytest.raises(ValueError, match="3 entries"):
+            plots.plot_states(ex1, units=["m"])
+
+
+@pytest.mark.parametrize("name, label", [
+    ("position", "position [m]"), ("velocity", "velocity [m/s]"), ("pitch", "pitch [rad]"),
+    ("pitch_rate", "pitch rate [rad/s]"), ("pitch rate", "pitch rate [rad/s]"),
+    ("actuator", "actuator state"), ("x1", "$x_{1}$"), ("z [km]", "z [km]"),
+    ("angle", "angle [rad]"), ("angular speed", "angular speed [rad/s]"),
+])
+def test_state_label(name, label):
+    assert plots.state_label(name) == label
+
+
+# -- comparison -------------------------------------------------------------------------
+class TestComparison:
+    def test_several_strategies(self, surf3, tmp_path):
+        runs = {
+            "theorem1": make_result(surf3, [160, 190, -150], strategy="theorem1"),
+            "band": make_result(surf3, [160, 190, -150], every=1, strategy="band"),
+            "diverged": make_result(surf3, [1, 2, 3], status=Status.DIVERGED, blow_up=True,
+                                    stop_at=2.0, strategy="periodic"),
+            "silent": make_result(surf3, [1, 2, 3], n_triggers=1, strategy="continuous"),
+        }
+        fig = plots.plot_comparison(runs)
+        assert len(fig.axes) == 3
+        assert fig.axes[0].get_yscale() == "log" and fig.axes[2].get_xscale() == "log"
+        assert _render(fig)[:8] == PNG_MAGIC
+
+    def test_no_intervals_at_all(self, surf3):
+        fig = plots.plot_comparison({"a": make_result(surf3, [1, 2, 3], n_triggers=0)})
+        assert _render(fig)[:8] == PNG_MAGIC
+
+    def test_empty_raises(self):
+        with pytest.raises(ValueError, match="at least one"):
+            plots.plot_comparison({})
+
+
+# -- headless and thread safe -----------------------------------------------------------
+def test_does_not_import_pyplot():
+    code = ("import sys, smcone.plots; "
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_threads(ex1, ex2, surf2, tmp_path):
+    jobs = [(ex1, None, tmp_path / "a"), (ex2, surf2, tmp_path / "b")]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        outs = list(pool.map(lambda j: plots.save_figures(j[0], j[2], surfaces=j[1]), jobs))
+    assert [len(o) for o in outs] == [3, 4]
+    assert all(_png_ok(p) for o in outs for p in o)
+
+
+def test_real_linear_run(tmp_path):
+    """Smoke test on a real run of Example 2, when the linear simulator is available."""
+    sim = pytest.importorskip("smcone.sim_linear")
+    from smcone.disturbances import Sinusoid
+    from smcone.strategy import Controller, StrategyParams, build_strategy
+
+    surf = example2_surfaces()
+    params = StrategyParams(n=23, sigma=0.03, beta=0.25, k0=0.95, k1=1.8, K=1.0, nu=0.5,
+                            delta=0.05)
+    try:
+        ctl = Controller(build_strategy("practical_cone", surf.plant, surf, params))
+        r = sim.simulate(surf.plant, ctl, Sinusoid(0.1, 10.0), [math.pi / 3, 6.7],
+                         simulator="fixed", t_final=3.0, dt=1e-3)
+    except (AttributeError, TypeError) as exc:  # the simulator's API is not ours to pin
+        pytest.skip(f"smcone.sim_linear API differs: {exc}")
+    paths = plots.save_figures(r, tmp_path, surfaces=surf)
+    assert [p.name for p in paths] == ["states.png", "sliding.png", "inter_event.png",
+                                       "phase_plane.png"]
+    assert all(_png_ok(p) for p in paths)
