@@ -9,7 +9,9 @@ per control instant ``t_k = k control_dt``:
 3. compute the altitude loop's collective ``a_c`` from ``z``, ``ż``, ``θ``;
 4. run ``n_sub = control_dt / timestep`` physics steps; before each one write
    ``ctrl_rear = a_c + u_k + d(t_j)``, ``ctrl_front = a_c - u_k - d(t_j)`` with the matched
-   disturbance evaluated at the midpoint ``t_j`` of that physics step.
+   disturbance evaluated at the midpoint ``t_j`` of that physics step (and, if a
+   ``torque_disturbance`` is given, the unmatched pitch torque ``τ(t_j)`` into
+   ``qfrc_applied`` of the pitch hinge).
 
 No control callback (``mujoco.set_mjcb_control`` is process-global and breaks
 ``mjd_transitionFD`` and model compilation): all state lives in one :class:`MujocoLoop`,
@@ -81,7 +83,8 @@ class MujocoLoop:
                  t_final: float, control_dt: float = 1e-3, model: mujoco.MjModel | None = None,
                  params: QuadrotorParams | None = None, z0: float = 1.0,
                  altitude_gains: AltitudeGains | None = None, divergence_norm: float = 1e9,
-                 record_every: int = 1, model_path: str | Path | None = None) -> None:
+                 record_every: int = 1, model_path: str | Path | None = None,
+                 torque_disturbance: Disturbance | None = None) -> None:
         if model is None:
             model_path = DEFAULT_MODEL_PATH if model_path is None else model_path
             model = load_model(model_path)
@@ -124,6 +127,11 @@ class MujocoLoop:
         # physics-step midpoints (applied) and at the control instants (recorded).
         self._d_ctrl = np.asarray(disturbance(np.arange(self.n_steps + 1) * self.control_dt),
                                   dtype=float)
+        # Optional unmatched disturbance: a pitch torque (N m) on the body, bypassing the
+        # actuator, written to qfrc_applied of the pitch hinge before every physics step.
+        self.torque_disturbance = torque_disturbance
+        self._tau_ctrl = None if torque_disturbance is None else np.asarray(
+            torque_disturbance(np.arange(self.n_steps + 1) * self.control_dt), dtype=float)
 
         # Preallocated records (one extra row for an off-grid stop with record_every > 1).
         n_rec = self.n_steps // self.record_every + 2
@@ -135,6 +143,7 @@ class MujocoLoop:
         self._qvel = np.empty((n_rec, model.nv))
         self._act = np.empty((n_rec, model.na))
         self._coll = np.empty(n_rec)
+        self._tau = None if torque_disturbance is None else np.empty(n_rec)
         self._n_rec = 0
 
         self.data = mujoco.MjData(model)
@@ -179,6 +188,9 @@ class MujocoLoop:
                                     self._qvel, self._act, self._coll)
         lim2 = self.divergence_norm ** 2
         every, n_steps = self.record_every, self.n_steps
+        tdist, tau_ctrl, TAU = self.torque_disturbance, self._tau_ctrl, self._tau
+        qfrc = d.qfrc_applied
+        tau_sub = tau_const = None
         x = np.empty(5)
         i = 0
         for k in range(n_steps + 1):
@@ -211,6 +223,8 @@ class MujocoLoop:
                 V[i] = qvel
                 ACT[i] = act
                 C[i] = a_c
+                if TAU is not None:
+                    TAU[i] = tau_ctrl[k]
                 i += 1
                 self._n_rec = i
             if status is not None:
@@ -221,7 +235,24 @@ class MujocoLoop:
                 ds = np.asarray(dist(ks[:, None] * dt + sub_mid[None, :]), dtype=float)
                 d_const = np.all(ds == ds[:, :1], axis=1).tolist()
                 d_sub = ds.tolist()
+                if tdist is not None:
+                    ts = np.asarray(tdist(ks[:, None] * dt + sub_mid[None, :]), dtype=float)
+                    tau_const = np.all(ts == ts[:, :1], axis=1).tolist()
+                    tau_sub = ts.tolist()
             row = d_sub[k % chunk]
+            if tau_sub is not None:
+                trow = tau_sub[k % chunk]
+                if tau_const[k % chunk]:
+                    qfrc[ivp] = trow[0]
+                else:
+                    for j in range(n_sub):
+                        v = u + row[j]
+                        uc[icr] = a_c + v
+                        uc[icf] = a_c - v
+                        qfrc[ivp] = trow[j]
+                        mj_step(m, d)
+                    yield k
+                    continue
             if d_const[k % chunk]:
                 v = u + row[0]
                 uc[icr] = a_c + v
@@ -255,6 +286,8 @@ class MujocoLoop:
             "z_ref": self.z0, "altitude_gains": self.gains,
             "params": self.axis.params, "record_every": self.record_every,
         }
+        if self._tau is not None:
+            extras["torque_disturbance"] = self._tau[:n].copy()
         return SimResult.from_run(
             t=self._t[:n].copy(), x=self._x[:n].copy(), u=self._u[:n].copy(),
             d=self._d[:n].copy(), surfaces=ctrl.strategy.surfaces, log=ctrl.log,
@@ -268,7 +301,8 @@ def simulate_mujoco(controller: Controller, disturbance: Disturbance, x0: np.nda
                     model: mujoco.MjModel | None = None, params: QuadrotorParams | None = None,
                     z0: float = 1.0, altitude_gains: AltitudeGains | None = None,
                     divergence_norm: float = 1e9, record_every: int = 1,
-                    model_path: str | Path | None = None) -> SimResult:
+                    model_path: str | Path | None = None,
+                    torque_disturbance: Disturbance | None = None) -> SimResult:
     """Run the event-triggered loop on the MuJoCo quadrotor pitch axis.
 
     Parameters
@@ -299,6 +333,12 @@ def simulate_mujoco(controller: Controller, disturbance: Disturbance, x0: np.nda
         runs at every instant regardless; ``SimResult.dt`` is the recording interval.
     model_path : str or Path, optional
         MJCF file to load when ``model`` is None; stored in ``extras["model_path"]``.
+    torque_disturbance : Disturbance, optional
+        Unmatched disturbance: a pitch torque ``τ(t)`` (N m) applied directly to the body
+        through ``qfrc_applied`` of the pitch hinge, evaluated at every physics step's
+        midpoint. It bypasses the actuator, so ``c^T B`` does not cancel it; the torque the
+        matched ``d`` produces in steady state is ``2 K_m l d``. Not bounded by ``d_max``.
+        Recorded at the control instants in ``extras["torque_disturbance"]``.
 
     Returns
     -------
@@ -320,5 +360,5 @@ def simulate_mujoco(controller: Controller, disturbance: Disturbance, x0: np.nda
     loop = MujocoLoop(controller, disturbance, x0, t_final=t_final, control_dt=control_dt,
                       model=model, params=params, z0=z0, altitude_gains=altitude_gains,
                       divergence_norm=divergence_norm, record_every=record_every,
-                      model_path=model_path)
+                      model_path=model_path, torque_disturbance=torque_disturbance)
     return loop.run()
