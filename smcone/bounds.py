@@ -25,6 +25,7 @@ They differ in two places, written up in ``docs/paper_notes.md``:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -76,30 +77,41 @@ class BoundContext:
                    b_gain=float(np.linalg.norm(B / cB)), norm_B=float(np.linalg.norm(B)),
                    norm_c=float(np.linalg.norm(c)), d_max=plant.d_max)
 
+    @functools.cached_property
+    def _d_term(self) -> float:
+        """``||B|| d_max``, the disturbance part of ``γ`` and ``μ``."""
+        return self.norm_B * self.d_max
+
     def gamma(self, K: float) -> float:
         """``γ`` (or ``μ`` for a constant ``K``) for the gain ``K`` in force."""
-        return self.b_gain * abs(K) + self.norm_B * self.d_max
+        return self.b_gain * abs(K) + self._d_term
 
     # -- per-rule lower bounds on the inter-event time ------------------------------------
+    # Called at every trigger: plain float arithmetic, each expression associated exactly
+    # as printed in the docstrings' formulas.
     def direction(self, norm_x: float, half_angle: float, K: float) -> tuple[float, float]:
         """(15a)/(27a): rule (5)/(22) with threshold angle ``half_angle = θ/2n``."""
-        a, rho, g = self.norm_A, self.rho, self.gamma(K)
+        a, rho = self.norm_A, self.rho
+        g = self.b_gain * abs(K) + self._d_term
         sin_phi = math.sin(half_angle)
-        corrected = _ln1p_over(a, a * sin_phi * norm_x / (rho * norm_x + g))
-        paper = (_ln1p_over(a, sin_phi * a / rho - (g / rho) * a / (rho * norm_x + g))
+        den = rho * norm_x + g
+        corrected = _ln1p_over(a, a * sin_phi * norm_x / den)
+        paper = (_ln1p_over(a, sin_phi * a / rho - (g / rho) * a / den)
                  if rho > 0 else math.nan)
         return corrected, paper
 
     def size(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
         """(15b)/(27b): a size rule ``|c^T A e| >= threshold``."""
-        a, rho, g, nc = self.norm_A, self.rho, self.gamma(K), self.norm_c
+        a, rho, nc = self.norm_A, self.rho, self.norm_c
+        g = self.b_gain * abs(K) + self._d_term
         corrected = _ln1p_over(a, threshold / (nc * (rho * norm_x + g)))
         paper = _ln1p_over(a, threshold / (nc * rho * norm_x + g))
         return corrected, paper
 
     def error_norm(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
         """Band baseline ``||e|| >= threshold`` (no printed counterpart)."""
-        a, rho, g = self.norm_A, self.rho, self.gamma(K)
+        a, rho = self.norm_A, self.rho
+        g = self.b_gain * abs(K) + self._d_term
         v = _ln1p_over(a, a * threshold / (rho * norm_x + g))
         return v, math.nan
 

@@ -42,9 +42,16 @@ class ControlLaw:
 
     def __call__(self, x: np.ndarray, s: float) -> float:
         """Control value for the sampled state ``x`` (shape (n,)) and ``s = c^T x``."""
-        norm_x = math.sqrt(float(x @ x))
+        x = np.asarray(x)
+        return self.value(float(self.cA.dot(x)), math.sqrt(float(x.dot(x))), s)
+
+    def value(self, cAx: float, norm_x: float, s: float) -> float:
+        """Control value from the sample's projections, as :meth:`__call__` computes them.
+
+        ``cAx = c^T A x``, ``norm_x = ||x||`` and ``s = c^T x``.
+        """
         sign = (s > 0) - (s < 0)
-        return -(float(self.cA @ x) + self.gain(norm_x) * sign) / self.cB
+        return -(cAx + self.gain(norm_x) * sign) / self.cB
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,7 +29,6 @@ from .result import TriggerLog
 from .surfaces import SlidingSurfaces
 from .triggers import (
     AbsoluteSizeRule,
-    AllOf,
     AnyOf,
     DirectionRule,
     ErrorNormRule,
@@ -38,6 +37,8 @@ from .triggers import (
     RelativeSizeRule,
     Sample,
     Trigger,
+    _first_rows,
+    bind_rule,
 )
 
 __all__ = ["Mode", "Strategy", "StrategyParams", "Controller", "STRATEGIES", "build_strategy",
@@ -81,11 +82,10 @@ class Strategy:
         """Mode for the sampled state ``x``, shape (n,)."""
         if self.region == "always" or len(self.modes) == 1:
             return self.modes[0]
-        s, sh, sc = (float(v) for v in (self.surfaces.c @ x, self.surfaces.c_hat @ x,
-                                         self.surfaces.c_check @ x))
-        inside = sh * sc <= 0.0
-        if self.region == "practical_cone":
-            inside = inside or abs(s) <= self.delta
+        surf = self.surfaces
+        inside = float(surf.c_hat.dot(x)) * float(surf.c_check.dot(x)) <= 0.0
+        if not inside and self.region == "practical_cone":
+            inside = abs(float(surf.c.dot(x))) <= self.delta
         return self.modes[1] if inside else self.modes[0]
 
 
@@ -236,6 +236,26 @@ class ScanResult:
     G: np.ndarray
 
 
+class _ModePlan:
+    """Per-mode constants of :class:`Controller`'s fast paths (built once per controller)."""
+
+    __slots__ = ("mode", "trigger", "rules", "names", "n_rules", "require_all", "law",
+                 "fast_law", "n_all")
+
+    def __init__(self, mode: Mode) -> None:
+        self.mode = mode
+        self.trigger = mode.trigger
+        self.rules = tuple(mode.trigger.all_rules)
+        self.names = tuple(r.name for r in self.rules)
+        self.n_rules = len(mode.trigger.rules)
+        self.n_all = len(self.rules)
+        self.require_all = bool(mode.trigger.require_all)
+        self.law = mode.law
+        # ControlLaw.__call__ is value(c^T A x, |x|, s); a law overriding it is called as is.
+        self.fast_law = (isinstance(mode.law, ControlLaw)
+                         and type(mode.law).__call__ is ControlLaw.__call__)
+
+
 class Controller:
     """Run-time state of one event-triggered loop.
 
@@ -247,6 +267,14 @@ class Controller:
         ``t_i + min_dwell`` (and the trigger is flagged in the log).
     max_triggers : int
         Cap on the number of triggers; :attr:`capped` turns True when reached.
+
+    Notes
+    -----
+    :meth:`step` checks the rules one by one with the scalar guards of
+    :mod:`smcone.triggers` (``rule.bind(sample)``, bound lazily after each trigger) and
+    the same decision logic as :meth:`scan` on one row: :func:`~smcone.triggers.first_fire`
+    with latching, escape rules and the minimum dwell. :meth:`trigger` evaluates the mode
+    test, the law and the bound from the sample's projections, each computed once.
     """
 
     def __init__(self, strategy: Strategy, *, min_dwell: float = 0.0,
@@ -263,7 +291,36 @@ class Controller:
         self.sample = Sample(0.0, np.zeros(strategy.surfaces.plant.n), 0.0)
         self.mode = strategy.modes[0]
         self.latched = np.zeros(len(self.mode.trigger.all_rules), dtype=bool)
-        self._t1 = np.zeros(1)
+        # -- constants of the fast paths
+        self._plans = {id(m): _ModePlan(m) for m in strategy.modes}
+        surf = strategy.surfaces
+        self._c, self._c_hat, self._c_check = surf.c, surf.c_hat, surf.c_check
+        # Strategy.select inlined (same tests) unless a subclass overrides it.
+        self._select = None if type(strategy).select is not Strategy.select else (
+            0 if strategy.region == "always" or len(strategy.modes) == 1
+            else 2 if strategy.region == "practical_cone" else 1)
+        self._bound_sample: Sample | None = None  # sample and mode the scalar guards are for
+        self._bound_mode: Mode | None = None
+        self._checks: list = []
+        self._plan = self._plans[id(self.mode)]  # plan of _bound_mode
+        self._scanned: tuple[np.ndarray, list[int]] | None = None  # (G, first rows) of scan
+
+    # Pickling and deep copies carry the run-time state; the caches (closures) are rebuilt.
+    _CACHES = ("_plans", "_plan", "_bound_sample", "_bound_mode", "_checks", "_scanned")
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in self._CACHES:
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._plans = {id(m): _ModePlan(m) for m in self.strategy.modes}
+        self._plan = self._plan_for(self.mode)
+        self._bound_sample = self._bound_mode = None
+        self._checks = []
+        self._scanned = None
 
     # -- life cycle -----------------------------------------------------------------------
     def reset(self, t0: float, x0: np.ndarray) -> float:
@@ -279,21 +336,36 @@ class Controller:
     def trigger(self, t: float, x: np.ndarray, rule: str, dwell: bool) -> float:
         """Sample ``x`` at ``t``: pick the mode, update ``u``, log the trigger; return ``u``."""
         x = np.array(x, dtype=float)
-        norm = math.sqrt(float(x @ x))
+        norm = math.sqrt(float(x.dot(x)))
         self.sample = Sample(float(t), x, norm)
-        if rule == "region_entry" and len(self.strategy.modes) > 1:
-            mode = self.strategy.modes[1]  # the crossing decides, not a rounding of x
+        strategy = self.strategy
+        modes = strategy.modes
+        s = float(self._c.dot(x))
+        if rule == "region_entry" and len(modes) > 1:
+            mode = modes[1]  # the crossing decides, not a rounding of x
         elif rule == "region_exit":
-            mode = self.strategy.modes[0]
-        else:
-            mode = self.strategy.select(x)
+            mode = modes[0]
+        elif self._select is None:
+            mode = strategy.select(x)
+        elif self._select == 0:
+            mode = modes[0]
+        else:  # Strategy.select with s reused
+            inside = float(self._c_hat.dot(x)) * float(self._c_check.dot(x)) <= 0.0
+            if not inside and self._select == 2:
+                inside = abs(s) <= strategy.delta
+            mode = modes[1] if inside else modes[0]
         if mode is not self.mode:
             self.latched = np.zeros(len(mode.trigger.all_rules), dtype=bool)
         else:
             self.latched[:] = False
         self.mode = mode
-        self.u = mode.law(x, float(self.strategy.surfaces.c @ x))
-        bound, paper = mode.trigger.lower_bound(self.strategy.bounds, norm, mode.law.gain(norm))
+        plan = self._plan_for(mode)
+        law = plan.law
+        if plan.fast_law:
+            self.u = law.value(float(law.cA.dot(x)), norm, s)
+        else:
+            self.u = law(x, s)
+        bound, paper = plan.trigger.lower_bound(strategy.bounds, norm, law.gain(norm))
         if self.min_dwell > 0:
             bound = max(bound, self.min_dwell) if math.isfinite(bound) else self.min_dwell
         self.log.append(t, rule, mode.name, bound, paper, dwell)
@@ -310,8 +382,13 @@ class Controller:
         Does not change the controller; follow with :meth:`trigger` (row >= 0) or
         :meth:`latch` (row = -1).
         """
-        G = self.guards(t, X)
-        row, r = self.mode.trigger.first(G, self.latched)
+        trig = self.mode.trigger
+        G = trig.guards(t, X, self.sample)
+        m = G.shape[0]
+        raw = _first_rows(G, [False] * G.shape[1])  # first firing row per rule (m: none)
+        self._scanned = (G, raw)  # reused by latch(G) for this very G
+        lat = self.latched.tolist()
+        row, r = trig.first_from_rows([-1 if lt else f for f, lt in zip(raw, lat, strict=True)], m)
         dwell = False
         if row >= 0 and self.min_dwell > 0:
             t_ok = self.sample.t + self.min_dwell * (1 - 1e-12)
@@ -319,20 +396,82 @@ class Controller:
                 later = np.nonzero(t >= t_ok)[0]
                 row = int(later[0]) if later.size else -1
                 dwell = True
-        name = self.mode.trigger.all_rules[r].name if r >= 0 else ""
+        name = trig.all_rules[r].name if r >= 0 else ""
         return ScanResult(row, name, dwell, G)
 
     def latch(self, G: np.ndarray) -> None:
         """Record the rules that fired in ``G`` (rows passed without a trigger)."""
-        if G.size:
+        if not G.size:
+            return
+        scanned = self._scanned
+        if scanned is not None and scanned[0] is G:  # the matrix of the last scan
+            m = G.shape[0]
+            for i, f in enumerate(scanned[1]):
+                if f < m:
+                    self.latched[i] = True
+        else:
             self.latched |= (G >= 0.0).any(axis=0)
 
     # -- sequential interface -------------------------------------------------------------
+    def _plan_for(self, mode: Mode) -> _ModePlan:
+        plan = self._plans.get(id(mode))
+        if plan is None or plan.mode is not mode:  # a mode not in strategy.modes
+            plan = self._plans[id(mode)] = _ModePlan(mode)
+        return plan
+
+    def _bind(self) -> None:
+        """Bind the current mode's scalar guards to the current sample."""
+        sample, mode = self.sample, self.mode
+        self._plan = self._plan_for(mode)
+        self._checks = [bind_rule(r, sample) for r in self._plan.rules]
+        self._bound_sample, self._bound_mode = sample, mode
+
     def step(self, t: float, x: np.ndarray) -> float:
-        """Check the rules at one control instant; trigger if due; return the held ``u``."""
-        self._t1[0] = t
-        res = self.scan(self._t1, x[None, :])
-        if res.row == 0:
-            return self.trigger(t, x, res.rule, res.dwell)
-        self.latch(res.G)
+        """Check the rules at one control instant; trigger if due; return the held ``u``.
+
+        Same outcome as :meth:`scan` on the one row ``x`` followed by :meth:`trigger` (row
+        0) or :meth:`latch` (no trigger), evaluated rule by rule with scalar guards.
+        """
+        if self._bound_sample is not self.sample or self._bound_mode is not self.mode:
+            self._bind()
+        checks, plan = self._checks, self._plan
+        lat = self.latched.tolist()
+        R = plan.n_rules
+        n = plan.n_all
+        if self.min_dwell > 0 and t < self.sample.t + self.min_dwell * (1 - 1e-12):
+            # Within the dwell nothing triggers (scan postpones past a one-row block):
+            # only latch the rules that fire.
+            for i in range(n):
+                if not lat[i] and checks[i](t, x) >= 0.0:
+                    self.latched[i] = True
+            return self.u
+        fired = None  # combination rules that fired here but did not complete it
+        if plan.require_all:
+            done, r = True, -1
+            for i in range(R):
+                if lat[i]:
+                    continue
+                if checks[i](t, x) >= 0.0:
+                    if r < 0:
+                        r = i
+                    fired = [i] if fired is None else fired + [i]
+                else:
+                    done = False
+            if done:  # ties: the first rule new at this row, else rule 0 (all latched)
+                return self.trigger(t, x, plan.names[r if r >= 0 else 0], False)
+        else:
+            for i in range(R):  # a latched rule counts as fired before this row
+                if lat[i]:
+                    return self.trigger(t, x, plan.names[i], False)
+            for i in range(R):
+                if checks[i](t, x) >= 0.0:
+                    return self.trigger(t, x, plan.names[i], False)
+        for i in range(R, n):  # escape rules: any of them
+            if lat[i]:
+                return self.trigger(t, x, plan.names[i], False)
+        for i in range(R, n):
+            if checks[i](t, x) >= 0.0:
+                return self.trigger(t, x, plan.names[i], False)
+        if fired is not None:
+            self.latched[fired] = True
         return self.u

@@ -5,6 +5,14 @@ states row by row, shape (m, n), ``t`` their times, shape (m,), and ``sample`` t
 at the last trigger. Guards are continuous in ``x`` (and ``t``) so that the event-located
 simulator can find their zero crossings by bracketing.
 
+Each rule also has a scalar form for loops that check one instant at a time (the MuJoCo
+loop, every control period): :meth:`bind` returns ``g1(t, x) -> float`` with the
+per-sample constants (``c^T A x_i``, thresholds, ``|x_i|``) folded in, and
+:meth:`guard1` is ``bind(sample)(t, x)``. ``g1`` equals ``guard`` on a one-row block bit
+for bit (the same dot and einsum kernels); on a longer block ``guard`` may differ by
+rounding, as numpy's matrix-vector product associates its sums differently.
+:func:`bind_rule` falls back to ``guard`` for a rule without ``bind``.
+
 Rules
 -----
 :class:`DirectionRule`     (5)/(22): ``x·x_i / (|x||x_i|) <= cos(θ/2n)``
@@ -24,17 +32,28 @@ rules are *latched*). :func:`first_fire` is the pure function behind both.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
 from .bounds import BoundContext
 
+try:  # np.einsum minus its Python dispatch layer (~0.7 us a call); same kernel, same bits
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy layouts
+    _einsum = np.einsum
+
 __all__ = [
     "Sample", "TriggerRule", "DirectionRule", "RelativeSizeRule", "AbsoluteSizeRule",
     "ErrorNormRule", "PeriodicRule", "RegionRule", "Trigger", "AnyOf", "AllOf", "first_fire",
+    "ScalarGuard", "bind_rule",
 ]
+
+#: Scalar guard of one rule bound to one sample: ``g1(t, x) -> float``, fires at ``>= 0``.
+ScalarGuard = Callable[[float, np.ndarray], float]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,13 +74,46 @@ class TriggerRule(Protocol):
         """Guard values, shape (m,); the rule fires where ``>= 0``."""
         ...
 
+    def bind(self, sample: Sample) -> ScalarGuard:
+        """Scalar guard ``g1(t, x)`` for the hold interval that starts at ``sample``.
+
+        Optional: :func:`bind_rule` falls back to :meth:`guard` on one row.
+        """
+        ...
+
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         """(corrected, paper) lower bound on the time until this rule can fire, s."""
         ...
 
 
+def bind_rule(rule: TriggerRule, sample: Sample) -> ScalarGuard:
+    """``rule.bind(sample)``, or a one-row wrapper of ``rule.guard`` if it has no ``bind``."""
+    bind = getattr(rule, "bind", None)
+    if bind is not None:
+        return bind(sample)
+
+    def g1(t: float, x: np.ndarray) -> float:
+        return float(rule.guard(np.array([t], dtype=float), np.asarray(x, dtype=float)[None, :],
+                                sample)[0])
+    return g1
+
+
+def _never(t: float, x: np.ndarray) -> float:
+    return -1.0
+
+
+class _Scalar:
+    """``guard1`` in terms of ``bind`` (mixed into every rule)."""
+
+    __slots__ = ()
+
+    def guard1(self, t: float, x: np.ndarray, sample: Sample) -> float:
+        """Guard value at one instant ``t`` (s) and state ``x``, shape (n,)."""
+        return self.bind(sample)(t, x)
+
+
 @dataclasses.dataclass(frozen=True)
-class DirectionRule:
+class DirectionRule(_Scalar):
     """(5)/(22): fires when the angle between ``x(t)`` and ``x(t_i)`` reaches ``θ/2n``.
 
     ``g = cos(θ/2n) - x·x_i / (|x| |x_i|)``. At ``x_i = 0`` the direction is undefined and
@@ -71,24 +123,45 @@ class DirectionRule:
     half_angle: float
     name: str = "direction"
 
-    @property
+    @functools.cached_property
     def cos_threshold(self) -> float:
+        """``cos(θ/2n)``."""
         return math.cos(self.half_angle)
 
     def guard(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
         if sample.norm == 0.0:
             return np.full(X.shape[0], -1.0)
-        nx = np.sqrt(np.einsum("ij,ij->i", X, X))
-        dots = X @ sample.x
-        cosv = np.divide(dots, nx * sample.norm, out=np.zeros_like(dots), where=nx > 0)
-        return self.cos_threshold - cosv
+        nx = np.sqrt(_einsum("ij,ij->i", X, X))
+        dots = X.dot(sample.x)
+        den = nx * sample.norm
+        if nx.min(initial=math.inf) > 0.0:  # the usual case: no zero (or NaN) row
+            cosv = np.divide(dots, den, out=dots)
+        else:
+            cosv = np.divide(dots, den, out=np.zeros_like(dots), where=nx > 0)
+        return np.subtract(self.cos_threshold, cosv, out=cosv)
+
+    def bind(self, sample: Sample) -> ScalarGuard:
+        norm = sample.norm
+        if norm == 0.0:
+            return _never
+        xi, cos_t, sqrt, einsum = sample.x, self.cos_threshold, math.sqrt, _einsum
+
+        def g1(t: float, x: np.ndarray) -> float:
+            nx = sqrt(einsum("i,i->", x, x))  # the row sum of guard's einsum, bit for bit
+            if nx > 0.0:
+                den = nx * norm
+                if den == 0.0:  # underflow: IEEE division, as numpy does it
+                    return cos_t - float(np.divide(xi.dot(x), den))
+                return cos_t - float(xi.dot(x)) / den
+            return cos_t - 0.0
+        return g1
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return ctx.direction(norm_x, self.half_angle, K)
 
 
 @dataclasses.dataclass(frozen=True)
-class RelativeSizeRule:
+class RelativeSizeRule(_Scalar):
     """(6): fires when ``|c^T A e| >= σ |x(t_i)| + β``, ``e = x(t_i) - x(t)``."""
 
     cA: np.ndarray
@@ -97,15 +170,33 @@ class RelativeSizeRule:
     name: str = "size_rel"
 
     def guard(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
-        err = float(self.cA @ sample.x) - X @ self.cA
-        return np.abs(err) - (self.sigma * sample.norm + self.beta)
+        return _size_guard(self.cA, X, sample, self.sigma * sample.norm + self.beta)
+
+    def bind(self, sample: Sample) -> ScalarGuard:
+        return _size_guard1(self.cA, sample, self.sigma * sample.norm + self.beta)
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return ctx.size(norm_x, self.sigma * norm_x + self.beta, K)
 
 
+def _size_guard(cA: np.ndarray, X: np.ndarray, sample: Sample, threshold: float) -> np.ndarray:
+    """``|c^T A (x_i - x)| - threshold`` row by row (in place on one temporary)."""
+    err = X.dot(cA)
+    np.subtract(float(cA.dot(sample.x)), err, out=err)
+    np.abs(err, out=err)
+    return np.subtract(err, threshold, out=err)
+
+
+def _size_guard1(cA: np.ndarray, sample: Sample, threshold: float) -> ScalarGuard:
+    ref = float(cA.dot(sample.x))
+
+    def g1(t: float, x: np.ndarray) -> float:
+        return abs(ref - float(cA.dot(x))) - threshold
+    return g1
+
+
 @dataclasses.dataclass(frozen=True)
-class AbsoluteSizeRule:
+class AbsoluteSizeRule(_Scalar):
     """(23): fires when ``|c^T A e| >= ν``."""
 
     cA: np.ndarray
@@ -113,15 +204,17 @@ class AbsoluteSizeRule:
     name: str = "size_abs"
 
     def guard(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
-        err = float(self.cA @ sample.x) - X @ self.cA
-        return np.abs(err) - self.nu
+        return _size_guard(self.cA, X, sample, self.nu)
+
+    def bind(self, sample: Sample) -> ScalarGuard:
+        return _size_guard1(self.cA, sample, self.nu)
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return ctx.size(norm_x, self.nu, K)
 
 
 @dataclasses.dataclass(frozen=True)
-class ErrorNormRule:
+class ErrorNormRule(_Scalar):
     """Classical band ETSMC: fires when ``|e| >= α``."""
 
     alpha: float
@@ -129,14 +222,24 @@ class ErrorNormRule:
 
     def guard(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
         E = X - sample.x
-        return np.sqrt(np.einsum("ij,ij->i", E, E)) - self.alpha
+        e2 = _einsum("ij,ij->i", E, E)
+        np.sqrt(e2, out=e2)
+        return np.subtract(e2, self.alpha, out=e2)
+
+    def bind(self, sample: Sample) -> ScalarGuard:
+        xi, alpha, sqrt, einsum = sample.x, self.alpha, math.sqrt, _einsum
+
+        def g1(t: float, x: np.ndarray) -> float:
+            e = x - xi
+            return sqrt(einsum("i,i->", e, e)) - alpha
+        return g1
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return ctx.error_norm(norm_x, self.alpha, K)
 
 
 @dataclasses.dataclass(frozen=True)
-class PeriodicRule:
+class PeriodicRule(_Scalar):
     """Time-triggered: fires when ``t - t_i >= period``."""
 
     period: float
@@ -146,12 +249,19 @@ class PeriodicRule:
         # 1e-12 s of slack keeps a grid-aligned period from slipping one step to rounding.
         return (np.asarray(t) - sample.t) - (self.period - 1e-12)
 
+    def bind(self, sample: Sample) -> ScalarGuard:
+        ti, p = sample.t, self.period - 1e-12
+
+        def g1(t: float, x: np.ndarray) -> float:
+            return (t - ti) - p
+        return g1
+
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return self.period, self.period
 
 
 @dataclasses.dataclass(frozen=True)
-class RegionRule:
+class RegionRule(_Scalar):
     """Fires when the state enters (``enter=True``) or leaves ``D`` or ``D*``.
 
     Used as an *escape* rule (see :class:`Trigger`) by the ``mode_switch = "on_entry"``
@@ -169,13 +279,53 @@ class RegionRule:
     name: str = "region"
 
     def guard(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
-        inside = -(X @ self.c_hat) * (X @ self.c_check)
+        inside = X.dot(self.c_hat)
+        np.negative(inside, out=inside)
+        inside *= X.dot(self.c_check)
         if self.practical:
-            inside = np.maximum(inside, self.delta - np.abs(X @ self.c))
-        return inside if self.enter else -inside - 1e-300
+            band = X.dot(self.c)
+            np.abs(band, out=band)
+            np.subtract(self.delta, band, out=band)
+            np.maximum(inside, band, out=inside)
+        if self.enter:
+            return inside
+        return np.subtract(-1e-300, inside, out=inside)  # == -inside - 1e-300, bit for bit
+
+    def bind(self, sample: Sample) -> ScalarGuard:
+        c_hat, c_check, c = self.c_hat, self.c_check, self.c
+        delta, practical, enter = self.delta, self.practical, self.enter
+
+        def g1(t: float, x: np.ndarray) -> float:
+            inside = -float(c_hat.dot(x)) * float(c_check.dot(x))
+            if practical:
+                band = delta - abs(float(c.dot(x)))
+                if band > inside or band != band:  # np.maximum: NaN wins
+                    inside = band
+            return inside if enter else -inside - 1e-300
+        return g1
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
         return math.nan, math.nan
+
+
+def _first_rows(G: np.ndarray, latched) -> list[int]:
+    """Per column of ``G`` (m, K): the first row with ``g >= 0`` (m if none), -1 if latched."""
+    m = G.shape[0]
+    lat = latched.tolist() if isinstance(latched, np.ndarray) else [bool(v) for v in latched]
+    fired = G >= 0.0
+    if not fired.any():
+        return [-1 if lt else m for lt in lat]
+    idx = fired.argmax(axis=0).tolist()
+    return [-1 if lt else (i if fired[i, r] else m)
+            for r, (i, lt) in enumerate(zip(idx, lat, strict=True))]
+
+
+def _combine(first: list[int], require_all: bool, m: int) -> tuple[int, int]:
+    """:func:`first_fire` from the per-rule first rows (ties: the lowest rule index)."""
+    v = max(first) if require_all else min(first)
+    if v >= m or m == 0:
+        return -1, -1
+    return (v if v > 0 else 0), first.index(v)
 
 
 def first_fire(G: np.ndarray, latched: np.ndarray, require_all: bool) -> tuple[int, int]:
@@ -196,15 +346,10 @@ def first_fire(G: np.ndarray, latched: np.ndarray, require_all: bool) -> tuple[i
     (row, rule) : tuple of int
         ``row`` is -1 if the combination is not satisfied within the rows, 0 if it was
         already satisfied by latched rules; ``rule`` is the index of the rule that
-        completed the combination (-1 with ``row = -1``).
+        completed the combination (-1 with ``row = -1``). Ties go to the lowest index,
+        latched rules counting as the earliest.
     """
-    m = G.shape[0]
-    fired = G >= 0.0
-    first = np.where(fired.any(axis=0), fired.argmax(axis=0), m)
-    first = np.where(latched, -1, first)
-    r = int(np.argmax(first)) if require_all else int(np.argmin(first))
-    row = int(first[r])
-    return (max(row, 0), r) if row < m else (-1, -1)
+    return _combine(_first_rows(G, latched), require_all, G.shape[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,38 +364,61 @@ class Trigger:
     require_all: bool = False
     escape: tuple[TriggerRule, ...] = ()
 
-    @property
+    @functools.cached_property
     def all_rules(self) -> tuple[TriggerRule, ...]:
         """``rules + escape``, the order of the guard columns."""
         return self.rules + self.escape
 
     def guards(self, t: np.ndarray, X: np.ndarray, sample: Sample) -> np.ndarray:
-        """Guard matrix, shape (m, R + E)."""
-        return np.stack([r.guard(t, X, sample) for r in self.all_rules], axis=1)
+        """Guard matrix, shape (m, R + E) (a transposed view of one (R + E, m) block)."""
+        return np.array([r.guard(t, X, sample) for r in self.all_rules]).T
 
     def first(self, G: np.ndarray, latched: np.ndarray) -> tuple[int, int]:
         """:func:`first_fire` of the combination, or an earlier escape row."""
+        return self.first_from_rows(_first_rows(G, latched), G.shape[0])
+
+    def first_from_rows(self, first: list[int], m: int) -> tuple[int, int]:
+        """:meth:`first` from the per-column first rows (-1 latched, ``m`` none)."""
         R = len(self.rules)
-        row, r = first_fire(G[:, :R], latched[:R], self.require_all)
+        row, r = _combine(first[:R], self.require_all, m)
         if self.escape:
-            erow, er = first_fire(G[:, R:], latched[R:], False)
+            erow, er = _combine(first[R:], False, m)
             if erow >= 0 and (row < 0 or erow < row):
                 return erow, R + er
         return row, r
 
     def lower_bound(self, ctx: BoundContext, norm_x: float, K: float) -> tuple[float, float]:
-        """Combined bound (escape rules excluded: no bound covers them): ``min`` over rules for :class:`AnyOf`, ``max`` for :class:`AllOf`."""
-        pairs = [r.lower_bound(ctx, norm_x, K) for r in self.rules]
-        pick = max if self.require_all else min
-        out = []
-        for k in range(2):
-            vals = [p[k] for p in pairs]
-            if self.require_all:
-                vals = [v for v in vals if math.isfinite(v)]
-                out.append(pick(vals) if vals else math.nan)
-            else:
-                out.append(math.nan if any(not math.isfinite(v) for v in vals) else pick(vals))
-        return out[0], out[1]
+        """Combined bound: ``min`` over rules for :class:`AnyOf`, ``max`` for :class:`AllOf`.
+
+        Escape rules are excluded (no bound covers them). :class:`AllOf` takes the largest
+        finite value (NaN if none); :class:`AnyOf` is NaN as soon as one rule's value is not
+        finite.
+        """
+        isfinite, nan = math.isfinite, math.nan
+        if self.require_all:
+            bc = bp = nan
+            for r in self.rules:
+                c, p = r.lower_bound(ctx, norm_x, K)
+                if isfinite(c) and not c <= bc:  # the first largest (bc NaN: take c)
+                    bc = c
+                if isfinite(p) and not p <= bp:
+                    bp = p
+            return bc, bp
+        bc = bp = math.inf
+        ok_c = ok_p = True
+        for r in self.rules:
+            c, p = r.lower_bound(ctx, norm_x, K)
+            if ok_c:
+                if not isfinite(c):
+                    ok_c = False
+                elif c < bc:
+                    bc = c
+            if ok_p:
+                if not isfinite(p):
+                    ok_p = False
+                elif p < bp:
+                    bp = p
+        return (bc if ok_c else nan), (bp if ok_p else nan)
 
     @property
     def name(self) -> str:
