@@ -166,7 +166,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     n_located = 0
 
     def locate(k_step: int, t_a: float, x_a: np.ndarray, t_b: float, G_b: np.ndarray,
-               latched_before: np.ndarray) -> tuple[float, np.ndarray, str, bool]:
+               latched_before: np.ndarray, scan_rule: str) -> tuple[float, np.ndarray, str, bool]:
         """Trigger instant in ``(t_a, t_b]`` within grid step ``k_step``."""
         nonlocal n_located
         trig = controller.mode.trigger
@@ -199,9 +199,12 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
         cands = esc[:]
         if main and (not trig.require_all or latched_before[:R].sum() + len(main) == R):
             cands.append((max if trig.require_all else min)(main, key=lambda p: p[0]))
-        t_star, name = min(cands, key=lambda p: p[0])
-        dwell = False
         t_ok = controller.sample.t + controller.min_dwell
+        if cands:
+            t_star, name = min(cands, key=lambda p: p[0])
+            dwell = False
+        else:  # satisfied before this step, held back by the minimum dwell
+            t_star, name, dwell = t_a, scan_rule, True
         if controller.min_dwell > 0 and t_star < t_ok:
             t_star, dwell = min(max(t_ok, t_a), t_b), True
         if t_b - t_star < _SNAP:
@@ -240,10 +243,12 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
         k += j  # the trigger lies in (t_k, t_{k+1}]
         t_a, x_a = float(t[k]), X[k].copy()
         G_b = res.G[j]
+        rule_b = res.rule
         U[k] = u  # the input in force at t_k; a trigger inside the step changes it later
         while True:
             latched = controller.latched.copy()
-            t_star, x_star, name, dwell = locate(k, t_a, x_a, float(t[k + 1]), G_b, latched)
+            t_star, x_star, name, dwell = locate(k, t_a, x_a, float(t[k + 1]), G_b, latched,
+                                                 rule_b)
             u = controller.trigger(t_star, x_star, name, dwell)
             if not math.isfinite(u) or controller.capped:
                 run.status = Status.NAN_CONTROL if not math.isfinite(u) else Status.ZENO
@@ -259,7 +264,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
                 controller.latch(again.G)
                 X[k + 1] = x_b
                 break
-            G_b = again.G[0]
+            G_b, rule_b = again.G[0], again.rule
         k += 1
         U[k] = u
         L = max(4, min(2 * (j + 1), run.block))

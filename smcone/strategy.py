@@ -303,7 +303,8 @@ class Controller:
         self._bound_mode: Mode | None = None
         self._checks: list = []
         self._plan = self._plans[id(self.mode)]  # plan of _bound_mode
-        self._scanned: tuple[np.ndarray, list[int]] | None = None  # (G, first rows) of scan
+        self._scanned: tuple[np.ndarray, list[int], bool] | None = None  # last scan
+        self._held = False  # a rule fired inside the dwell window since the last trigger
 
     # Pickling and deep copies carry the run-time state; the caches (closures) are rebuilt.
     _CACHES = ("_plans", "_plan", "_bound_sample", "_bound_mode", "_checks", "_scanned")
@@ -338,6 +339,7 @@ class Controller:
         x = np.array(x, dtype=float)
         norm = math.sqrt(float(x.dot(x)))
         self.sample = Sample(float(t), x, norm)
+        self._held = False
         strategy = self.strategy
         modes = strategy.modes
         s = float(self._c.dot(x))
@@ -386,16 +388,18 @@ class Controller:
         G = trig.guards(t, X, self.sample)
         m = G.shape[0]
         raw = _first_rows(G, [False] * G.shape[1])  # first firing row per rule (m: none)
-        self._scanned = (G, raw)  # reused by latch(G) for this very G
+        self._scanned = (G, raw, False)  # reused by latch(G) for this very G
         lat = self.latched.tolist()
         row, r = trig.first_from_rows([-1 if lt else f for f, lt in zip(raw, lat, strict=True)], m)
-        dwell = False
+        dwell = self._held  # satisfied earlier, inside the dwell window
         if row >= 0 and self.min_dwell > 0:
             t_ok = self.sample.t + self.min_dwell * (1 - 1e-12)
             if t[row] < t_ok:
                 later = np.nonzero(t >= t_ok)[0]
                 row = int(later[0]) if later.size else -1
                 dwell = True
+                if row < 0:  # still held at the end of these rows: latch() remembers it
+                    self._scanned = (G, raw, True)
         name = trig.all_rules[r].name if r >= 0 else ""
         return ScanResult(row, name, dwell, G)
 
@@ -405,6 +409,7 @@ class Controller:
             return
         scanned = self._scanned
         if scanned is not None and scanned[0] is G:  # the matrix of the last scan
+            self._held = self._held or scanned[2]
             m = G.shape[0]
             for i, f in enumerate(scanned[1]):
                 if f < m:
@@ -444,7 +449,12 @@ class Controller:
             for i in range(n):
                 if not lat[i] and checks[i](t, x) >= 0.0:
                     self.latched[i] = True
+                    lat[i] = True
+            main = lat[:R]
+            if any(lat[R:]) or (all(main) if plan.require_all else any(main)):
+                self._held = True  # the trigger that follows was postponed by the dwell
             return self.u
+        held = self._held
         fired = None  # combination rules that fired here but did not complete it
         if plan.require_all:
             done, r = True, -1
@@ -458,20 +468,20 @@ class Controller:
                 else:
                     done = False
             if done:  # ties: the first rule new at this row, else rule 0 (all latched)
-                return self.trigger(t, x, plan.names[r if r >= 0 else 0], False)
+                return self.trigger(t, x, plan.names[r if r >= 0 else 0], held)
         else:
             for i in range(R):  # a latched rule counts as fired before this row
                 if lat[i]:
-                    return self.trigger(t, x, plan.names[i], False)
+                    return self.trigger(t, x, plan.names[i], held)
             for i in range(R):
                 if checks[i](t, x) >= 0.0:
-                    return self.trigger(t, x, plan.names[i], False)
+                    return self.trigger(t, x, plan.names[i], held)
         for i in range(R, n):  # escape rules: any of them
             if lat[i]:
-                return self.trigger(t, x, plan.names[i], False)
+                return self.trigger(t, x, plan.names[i], held)
         for i in range(R, n):
             if checks[i](t, x) >= 0.0:
-                return self.trigger(t, x, plan.names[i], False)
+                return self.trigger(t, x, plan.names[i], held)
         if fired is not None:
             self.latched[fired] = True
         return self.u

@@ -145,8 +145,6 @@ class TestMinDwell:
         np.testing.assert_allclose(c.log.times, [0.0, 5e-3, 10e-3, 15e-3, 20e-3], atol=1e-15)
         assert c.log.rules[1:] == ["periodic"] * 4
 
-    @pytest.mark.xfail(strict=True, reason="known gap: a trigger postponed beyond the scanned "
-                       "rows (always so for step) fires later from the latch, unflagged")
     def test_step_flags_postponed_triggers(self):
         c = periodic_controller(min_dwell=5e-3)
         c.reset(0.0, X0)
@@ -258,11 +256,11 @@ class TestStepAgainstSimulator:
             np.testing.assert_array_equal(c.log.bounds, r.trigger_bound)
             np.testing.assert_array_equal(u[:-1], r.u[:-1])
         else:
-            # the dwell flag aside (see the xfail above), the same triggers
+            # the same triggers, dwell flags included
             np.testing.assert_array_equal(c.log.times, r.trigger_times)
             np.testing.assert_array_equal(c.log.rules, r.trigger_rule)
             np.testing.assert_array_equal(c.log.modes, r.trigger_mode)
-            assert not any(c.log.dwell_bound)
+            np.testing.assert_array_equal(c.log.dwell_bound, r.trigger_dwell)
             assert np.diff(c.log.times).min() >= min_dwell * (1 - 1e-9)
         assert n > 10
 
