@@ -31,6 +31,7 @@ from .strategy import Controller
 __all__ = ["simulate", "simulate_fixed", "simulate_exact", "SIMULATORS"]
 
 _SNAP = 1e-11  # s: a located instant this close to a grid point is taken on the grid
+_SEQUENTIAL_BELOW = 12  # steps: expected inter-event length below which stepping is scalar
 
 
 def _check_inputs(plant: LinearPlant, disturbance: Disturbance, x0: np.ndarray,
@@ -116,8 +117,38 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
     run = _Run(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block)
     X, U, t, N = run.X, run.U, run.t, run.N
     u = controller.reset(0.0, x0)
+    Phi, E0, W, log, lim2 = run.map.Phi, run.map.E[0], run.W, controller.log, divergence_norm ** 2
     k, L = 0, 8
     while k < N:
+        if L < _SEQUENTIAL_BELOW:
+            # Triggers come every few steps: one grid point at a time through the scalar
+            # Controller.step (same rules, same outcome as scan/trigger/latch), until a
+            # stretch of _SEQUENTIAL_BELOW steps passes without a trigger.
+            x, Eu, quiet = X[k], E0 * u, 0
+            while k < N and quiet < _SEQUENTIAL_BELOW:
+                x = Phi.dot(x)
+                x += Eu
+                x += W[k]
+                U[k] = u
+                k += 1
+                X[k] = x
+                if not x.dot(x) <= lim2:
+                    run.status = Status.DIVERGED
+                    return run.finish("fixed", k)
+                n_log = len(log)
+                u = controller.step(t[k], x)
+                if len(log) == n_log:
+                    quiet += 1
+                    continue
+                if not math.isfinite(u):
+                    run.status = Status.NAN_CONTROL
+                    return run.finish("fixed", k)
+                if controller.capped:
+                    run.status = Status.ZENO
+                    return run.finish("fixed", k)
+                Eu, quiet = E0 * u, 0
+            L = 2 * _SEQUENTIAL_BELOW
+            continue
         L = min(L, N - k)
         Xb = run.map.propagate(X[k], u, run.W[k:k + L])
         bad = run.diverged_row(Xb)
