@@ -96,7 +96,8 @@ def setup(scen: Scenario) -> Setup:
     params = StrategyParams(n=tr["n"], sigma=tr["sigma"], beta=tr["beta"], nu=tr["nu"],
                             k0=gn["k0"], k1=gn["k1"], K=K, delta=delta,
                             band_rule=tr["band_rule"], band_threshold=tr["band_threshold"],
-                            period=period, mode_switch=tr["mode_switch"])
+                            period=period, mode_switch=tr["mode_switch"],
+                            rules=tr["rules"])
     strategy = build_strategy(scen["strategy"], plant, surfaces, params)
     try:
         dist = make_disturbance(scen["disturbance.kind"], **scen.disturbance_params())

@@ -158,6 +158,8 @@ FIELDS: dict[str, Field] = {
     "triggers.delta": Field(_auto_or_nonneg, "auto", "band half-width of D*; 'auto' = ν/|A|"),
     "triggers.mode_switch": Field(_choice("on_entry", "at_trigger"), "on_entry",
                                   "when the cone algorithms change law"),
+    "triggers.rules": Field(_choice("both", "direction", "size"), "both",
+                            "ablation: keep both hybrid rules, or only one"),
     "triggers.band_rule": Field(_choice("size_abs", "error_norm"), "size_abs",
                                 "band baseline rule"),
     "triggers.band_threshold": Field(_nonneg, 0.0, "band baseline |e| threshold"),

@@ -113,6 +113,10 @@ class StrategyParams:
         Threshold for ``band_rule = "error_norm"``.
     period : float, s
         Period of the periodic baseline.
+    rules : {"both", "direction", "size"}
+        Ablation of the hybrid ETM: Theorem 1's ``(5) or (6)`` and the practical cone's
+        ``(22) and (23)`` keep both rules (the paper), or only the direction rule, or only
+        the size rule. Other strategies ignore it.
     mode_switch : {"at_trigger", "on_entry"}
         When the cone algorithms change law: from the state sampled at each trigger
         (default), or the moment the state enters or leaves the region (an extra trigger,
@@ -131,6 +135,7 @@ class StrategyParams:
     band_threshold: float = 0.0
     period: float = 1e-3
     mode_switch: str = "at_trigger"
+    rules: str = "both"
 
 
 def _region_escapes(surfaces: SlidingSurfaces, p: StrategyParams, practical: bool):
@@ -156,9 +161,17 @@ def _parts(plant: LinearPlant, surfaces: SlidingSurfaces, p: StrategyParams):
     return cA, law7, law21, direction, size_rel, size_abs
 
 
+def _ablate(p: StrategyParams, direction, size) -> tuple:
+    """The hybrid pair, or one of its rules (``StrategyParams.rules``)."""
+    try:
+        return {"both": (direction, size), "direction": (direction,), "size": (size,)}[p.rules]
+    except KeyError:
+        raise ValueError(f"rules must be 'both', 'direction' or 'size', got {p.rules!r}") from None
+
+
 def _theorem1(plant, surfaces, p):
     _, law7, _, direction, size_rel, _ = _parts(plant, surfaces, p)
-    return (Mode("law7", law7, AnyOf(direction, size_rel)),), "always"
+    return (Mode("law7", law7, AnyOf(*_ablate(p, direction, size_rel))),), "always"
 
 
 def _theorem3(plant, surfaces, p):
@@ -172,7 +185,8 @@ def _practical_cone(plant, surfaces, p):
     _, law7, law21, direction, size_rel, size_abs = _parts(plant, surfaces, p)
     out_esc, in_esc = _region_escapes(surfaces, p, practical=True)
     return (Mode("reaching", law7, Trigger((size_rel,), False, out_esc)),
-            Mode("practical_cone", law21, Trigger((direction, size_abs), True, in_esc))), \
+            Mode("practical_cone", law21, Trigger(_ablate(p, direction, size_abs), True,
+                                                  in_esc))), \
         "practical_cone"
 
 
