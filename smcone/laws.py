@@ -50,6 +50,7 @@ class ControlLaw:
 
         ``cAx = c^T A x``, ``norm_x = ||x||`` and ``s = c^T x``.
         """
+        s = float(s)
         sign = (s > 0) - (s < 0)
         return -(cAx + self.gain(norm_x) * sign) / self.cB
 

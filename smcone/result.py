@@ -31,7 +31,8 @@ class Status(str, enum.Enum):
 STATUS_MESSAGE = {
     Status.COMPLETE: "ran to t_final",
     Status.DIVERGED: "state norm exceeded the divergence threshold or became non-finite",
-    Status.ZENO: "the cap on the number of triggers was reached (Zeno guard)",
+    Status.ZENO: "the trigger cap was reached or triggers accumulated at one instant "
+                 "(Zeno guard: guards.max_triggers, zeno_count/zeno_span)",
     Status.NAN_CONTROL: "the control law returned a non-finite value",
 }
 

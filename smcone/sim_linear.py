@@ -151,13 +151,13 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
             continue
         L = min(L, N - k)
         Xb = run.map.propagate(X[k], u, run.W[k:k + L])
+        res = controller.scan(t[k + 1:k + L + 1], Xb)
         bad = run.diverged_row(Xb)
-        if bad >= 0:
+        if bad >= 0 and (res.row < 0 or bad <= res.row):  # rows past a trigger are moot
             X[k + 1:k + bad + 2] = Xb[:bad + 1]
             U[k:k + bad + 1] = u
             run.status = Status.DIVERGED
             return run.finish("fixed", k + bad + 1)
-        res = controller.scan(t[k + 1:k + L + 1], Xb)
         if res.row < 0:
             X[k + 1:k + L + 1] = Xb
             U[k:k + L] = u
@@ -224,7 +224,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
                     tau = min(tau + step, h)
                     step *= 2
             n_located += 1
-            times.append((t_a + tau, rule.name))
+            times.append((t_a + tau, rule.name, tau))
         main = [p for p, r in zip(times, np.nonzero(new)[0]) if r < R]
         esc = [p for p, r in zip(times, np.nonzero(new)[0]) if r >= R]
         cands = esc[:]
@@ -232,15 +232,17 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
             cands.append((max if trig.require_all else min)(main, key=lambda p: p[0]))
         t_ok = controller.sample.t + controller.min_dwell
         if cands:
-            t_star, name = min(cands, key=lambda p: p[0])
+            t_star, name, tau = min(cands, key=lambda p: p[0])
             dwell = False
         else:  # satisfied before this step, held back by the minimum dwell
-            t_star, name, dwell = t_a, scan_rule, True
+            t_star, name, tau, dwell = t_a, scan_rule, 0.0, True
         if controller.min_dwell > 0 and t_star < t_ok:
             t_star, dwell = min(max(t_ok, t_a), t_b), True
+            tau = t_star - t_a
         if t_b - t_star < _SNAP:
-            t_star = t_b
-        x_star = X_of(k_step, t_a, x_a, t_star)
+            t_star, tau = t_b, t_b - t_a
+        # the state where the guard was evaluated (not re-derived from t_star - t_a)
+        x_star = x_a.copy() if tau == 0.0 else seg(tau)
         return t_star, x_star, name, dwell
 
     def X_of(k_step, t_a, x_a, t_s):
@@ -252,13 +254,13 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     while k < N:
         L = min(L, N - k)
         Xb = smap.propagate(X[k], u, run.W[k:k + L])
+        res = controller.scan(t[k + 1:k + L + 1], Xb)
         bad = run.diverged_row(Xb)
-        if bad >= 0:
+        if bad >= 0 and (res.row < 0 or bad < res.row):  # the trigger's step is recomputed
             X[k + 1:k + bad + 2] = Xb[:bad + 1]
             U[k:k + bad + 1] = u
             run.status = Status.DIVERGED
             return run.finish("exact", k + bad + 1, {"n_located": n_located})
-        res = controller.scan(t[k + 1:k + L + 1], Xb)
         if res.row < 0:
             X[k + 1:k + L + 1] = Xb
             U[k:k + L] = u

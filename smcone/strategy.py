@@ -134,7 +134,7 @@ class StrategyParams:
     band_rule: str = "size_abs"
     band_threshold: float = 0.0
     period: float = 1e-3
-    mode_switch: str = "at_trigger"
+    mode_switch: str = "on_entry"
     rules: str = "both"
 
 
@@ -281,6 +281,10 @@ class Controller:
         ``t_i + min_dwell`` (and the trigger is flagged in the log).
     max_triggers : int
         Cap on the number of triggers; :attr:`capped` turns True when reached.
+    zeno_count, zeno_span : int, float (s)
+        Accumulation guard: :attr:`capped` also turns True when ``zeno_count`` successive
+        inter-event times add up to less than ``zeno_span`` (triggers piling up at one
+        instant, as in sliding along the boundary of ``D`` under ``on_entry``).
 
     Notes
     -----
@@ -292,7 +296,8 @@ class Controller:
     """
 
     def __init__(self, strategy: Strategy, *, min_dwell: float = 0.0,
-                 max_triggers: int = 1_000_000) -> None:
+                 max_triggers: int = 1_000_000, zeno_count: int = 100,
+                 zeno_span: float = 1e-6) -> None:
         if min_dwell < 0 or not math.isfinite(min_dwell):
             raise ValueError(f"min_dwell must be a finite number >= 0, got {min_dwell}")
         if max_triggers < 1:
@@ -300,6 +305,8 @@ class Controller:
         self.strategy = strategy
         self.min_dwell = float(min_dwell)
         self.max_triggers = int(max_triggers)
+        self.zeno_count, self.zeno_span = int(zeno_count), float(zeno_span)
+        self.accumulating = False
         self.log = TriggerLog()
         self.u = 0.0
         self.sample = Sample(0.0, np.zeros(strategy.surfaces.plant.n), 0.0)
@@ -341,12 +348,13 @@ class Controller:
     def reset(self, t0: float, x0: np.ndarray) -> float:
         """Start a run: sample ``x0`` at ``t0`` and return the first control value."""
         self.log = TriggerLog()
+        self.accumulating = False
         return self.trigger(t0, x0, "initial", False)
 
     @property
     def capped(self) -> bool:
-        """True once the trigger cap is reached (Zeno guard)."""
-        return len(self.log) > self.max_triggers
+        """True once the trigger cap is reached or triggers accumulate (Zeno guard)."""
+        return self.accumulating or len(self.log.times) > self.max_triggers
 
     def trigger(self, t: float, x: np.ndarray, rule: str, dwell: bool) -> float:
         """Sample ``x`` at ``t``: pick the mode, update ``u``, log the trigger; return ``u``."""
@@ -385,6 +393,10 @@ class Controller:
         if self.min_dwell > 0:
             bound = max(bound, self.min_dwell) if math.isfinite(bound) else self.min_dwell
         self.log.append(t, rule, mode.name, bound, paper, dwell)
+        times = self.log.times
+        zc = self.zeno_count
+        if len(times) > zc and times[-1] - times[-1 - zc] < self.zeno_span:
+            self.accumulating = True
         return self.u
 
     # -- batched interface ----------------------------------------------------------------

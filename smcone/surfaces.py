@@ -178,14 +178,16 @@ def design_surfaces(plant: LinearPlant, poles: np.ndarray, *, spread: float = 0.
     delta = spread * (gain(2.0 * poles) - c1)
 
     def to_plant(k1: np.ndarray) -> np.ndarray:
-        cr = np.append(k1, 1.0)
-        c = rf.T.T @ cr  # s = cr^T x_r = cr^T T x
-        return c / c[-1] if abs(c[-1]) > 1e-12 else c
+        return rf.T.T @ np.append(k1, 1.0)  # s = cr^T x_r = cr^T T x
 
+    c = to_plant(c1)
+    # One common scale for the three normals (c's last entry 1 where it can be): a
+    # separate scale per normal could flip the sign of one and turn D inside out.
+    scale = c[-1] if abs(c[-1]) > 1e-12 else 1.0
     for _ in range(max_tries):
         try:
-            return SlidingSurfaces(plant, to_plant(c1), to_plant(c1 + delta),
-                                   to_plant(c1 - delta))
+            return SlidingSurfaces(plant, c / scale, to_plant(c1 + delta) / scale,
+                                   to_plant(c1 - delta) / scale)
         except SurfaceError:
             delta = shrink * delta
     raise SurfaceError("could not find Hurwitz cone boundaries around the designed c")

@@ -36,6 +36,7 @@ B = np.array([0.0, 0.3 / 0.15])
 PLANT = LinearPlant(A, B, d_max=0.1)
 SURF = SlidingSurfaces(PLANT, c=[2.1, 1], c_hat=[1.32, 1], c_check=[4.1, 1])
 PARAMS = StrategyParams(n=23, sigma=0.03, beta=0.25, nu=0.25, k0=0.95, k1=1.8, K=0.95,
+                        mode_switch="at_trigger",
                         delta=0.05, band_threshold=0.05, period=5e-3)
 DIST = Sinusoid(0.1, 10.0)
 X0 = np.array([np.pi / 3, 6.7])
