@@ -56,7 +56,8 @@ class Setup:
         """A fresh controller (one per run)."""
         g = self.scenario.table("guards")
         return Controller(self.strategy, min_dwell=g["min_dwell"],
-                          max_triggers=g["max_triggers"])
+                          max_triggers=g["max_triggers"], zeno_count=g["zeno_count"],
+                          zeno_span=g["zeno_span"])
 
 
 def _field_error(field: str, exc: Exception) -> ScenarioError:

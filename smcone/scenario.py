@@ -178,6 +178,8 @@ FIELDS: dict[str, Field] = {
     "disturbance.clip": Field(_any, "d_max", "noise clip level, or 'd_max'"),
     "guards.min_dwell": Field(_nonneg, 0.0, "minimum time between triggers, s"),
     "guards.max_triggers": Field(_posint, 1_000_000, "trigger cap (Zeno guard)"),
+    "guards.zeno_count": Field(_posint, 100, "Zeno guard: this many successive triggers ..."),
+    "guards.zeno_span": Field(_pos, 1e-6, "... within this span (s) stop the run as zeno"),
     "guards.divergence_norm": Field(_pos, 1e9, "stop as diverged beyond this |x|"),
     "mujoco.model": Field(_str, "", "MJCF path (empty: the bundled quadrotor)"),
     "mujoco.z0": Field(_num, 1.0, "initial altitude, m"),
