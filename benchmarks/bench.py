@@ -13,6 +13,16 @@ mujoco_bare_steps_per_s      plain mj_step on the same model, same number of ste
 mujoco_ratio                 closed loop / bare
 recording_share              share of a quadrotor MuJoCo run's wall time spent building
                              and writing run.rrd
+batched_traj_steps_per_s     Example 3 (practical cone), B = 1000 initial states, 2 s, dt 1e-3,
+                             simulate_batched with record=False: B x steps / wall (set-up,
+                             loop and the per-trajectory summary included)
+sweep_speedup_2_workers      smcone.sweep.run_sweep of 8 runs of example3 at its own
+                             horizon (t_final 20 s; 8 values of triggers.n): wall time on
+                             1 worker (in-process) / on 2 local processes (pool start-up
+                             and each new process's first run included); best of
+                             --repeat (>= 3), the two measured alternately
+sweep_speedup_2_workers_t2   the same at t_final 2 s (runs of ~25 ms: the fixed cost of
+                             two new processes, ~0.1 s here, dominates)
 """
 
 from __future__ import annotations
@@ -88,7 +98,48 @@ def main() -> None:
                       args.repeat)
     out["recording_seconds"] = el_rec
     out["recording_share"] = el_rec / (el + el_rec)
+
+    import numpy as np
+
+    from smcone.build import setup
+    from smcone.sim_batched import simulate_batched
+
+    su3 = setup(ex3)
+    n_traj, t_b = 1000, 2.0
+    X0 = su3.x0 * np.random.default_rng(0).uniform(0.5, 1.5, (n_traj, su3.plant.n))
+    el_b = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
+                                         t_final=t_b, dt=ex3["dt"], record=False),
+                args.repeat)
+    out["batched_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_b
+    out["batched_seconds"] = el_b
+    out.update(sweep_speedup(args.repeat))
     print(json.dumps(out, indent=2))
+
+
+def sweep_speedup(repeat: int) -> dict[str, float]:
+    """8-run sweeps of example3 on 1 worker vs 2 (tables only, no figure, no progress)."""
+    from smcone.sweep import parse_axis, run_sweep
+
+    axes = [parse_axis("triggers.n=[5, 10, 15, 20, 25, 30, 35, 40]")]
+
+    def sweep(workers: int, t_final: float) -> float:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_sweep("example3", axes, out=Path(tmp) / "s", sets=[f"t_final={t_final}"],
+                      workers=workers, progress=False, figures=False, parquet=False)
+            return time.perf_counter() - t0
+
+    out: dict[str, float] = {}
+    for t_final, suffix in ((20.0, ""), (2.0, "_t2")):
+        sweep(1, t_final)  # warm-up: imports and caches
+        one, two = [], []
+        for _ in range(max(repeat, 3)):
+            one.append(sweep(1, t_final))
+            two.append(sweep(2, t_final))
+        out[f"sweep_1_worker_seconds{suffix}"] = min(one)
+        out[f"sweep_2_workers_seconds{suffix}"] = min(two)
+        out[f"sweep_speedup_2_workers{suffix}"] = min(one) / min(two)
+    return out
 
 
 if __name__ == "__main__":

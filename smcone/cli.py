@@ -1,4 +1,4 @@
-"""Command line: ``smcone list | check | run | view``.
+"""Command line: ``smcone list | check | run | view | compare | sweep``.
 
 Exit codes: 0 success (whatever the run's status, which ``summary.json`` records), 2 bad
 input (the message names the field), 1 anything else.
@@ -74,6 +74,79 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import DEFAULT_STRATEGIES, compare, format_table, write_comparison
+
+    sc = _load(args)
+    names = args.strategies.split(",") if args.strategies else list(DEFAULT_STRATEGIES)
+    sim = args.simulator or sc["simulator"]
+    out = Path(args.out) if args.out else Path("runs") / f"compare-{sc.name}-{sim}"
+    if out.exists() and any(out.iterdir()) and not args.force:
+        raise FileExistsError(f"folder '{out}' exists and is not empty; "
+                              f"use --force to overwrite it")
+    t0 = time.perf_counter()
+    rows, results = compare(sc, names, simulator=args.simulator)
+    files = write_comparison(rows, results, out, scenario=sc, force=args.force)
+    print(format_table(rows))
+    print(f"wrote {len(files)} files to {out} in {time.perf_counter() - t0:.2f} s:")
+    for f in files:
+        print(f"  {f}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import JOURNAL, SweepError, parse_axis, run_sweep
+
+    axes = [parse_axis(g) for g in args.grid]
+    out = Path(args.out) if args.out else Path("runs") / (
+        f"sweep-{Path(args.scenario).stem}-" + "-".join(a.key for a in axes))
+    t0 = time.perf_counter()
+    try:
+        res = run_sweep(args.scenario, axes, out=out, sets=args.set or (),
+                        workers=args.workers, resume=args.resume, force=args.force,
+                        dask=args.dask, figures=not args.no_figures,
+                        progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\nsmcone sweep: interrupted; finished rows are in {out / JOURNAL}; "
+              f"run the same command with --resume to finish", file=sys.stderr)
+        return 130
+    except SweepError as exc:
+        print(f"smcone: error: {exc}", file=sys.stderr)
+        return 1
+    counts: dict[str, int] = {}
+    for r in res.rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    print(f"{len(res.rows)} runs ({res.n_run} run now, {res.n_skipped} from the journal) "
+          f"in {time.perf_counter() - t0:.2f} s: "
+          + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    for r in res.rows:
+        if r["status"] == "error":
+            print(f"  error in row {r['index']}: {r['error']}")
+    print(f"wrote {len(res.files)} files to {out}:")
+    for f in res.files:
+        print(f"  {f}")
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from .study import DEFAULT_OUT, run_study
+
+    out = Path(args.out) if args.out else DEFAULT_OUT
+    cmd = " ".join(["smcone", "study", args.study] + (["--quick"] if args.quick else [])
+                   + ["--seed", str(args.seed)])
+    try:
+        res = run_study(out, quick=args.quick, workers=args.workers, seed=args.seed,
+                        force=args.force, command=cmd)
+    except KeyboardInterrupt:
+        print("\nsmcone study: interrupted", file=sys.stderr)
+        return 130
+    print(f"study {args.study} ({'quick' if args.quick else 'full'}, seed {args.seed}): "
+          f"{len(res.rows)} runs in {res.elapsed:.1f} s; wrote {len(res.files)} files to {out}:")
+    for f in res.files:
+        print(f"  {f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="smcone", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -103,6 +176,49 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("view", help="open a run's recording in the rerun viewer")
     sp.add_argument("run_dir")
     sp.set_defaults(fn=cmd_view)
+
+    sp = sub.add_parser("compare", help="run one scenario under several strategies and "
+                                        "tabulate them")
+    scenario_args(sp)
+    sp.add_argument("--strategies", metavar="A,B,...",
+                    help="comma-separated strategies (default: theorem1,theorem3,"
+                         "practical_cone,band,periodic,continuous)")
+    sp.add_argument("--out", help="folder (default runs/compare-NAME-SIMULATOR)")
+    sp.add_argument("--simulator", choices=["fixed", "exact", "mujoco"],
+                    help="override the scenario's simulator")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing folder")
+    sp.set_defaults(fn=cmd_compare)
+
+    sp = sub.add_parser("sweep", help="run a scenario over a grid of parameters into a "
+                                      "table")
+    scenario_args(sp)
+    sp.add_argument("--grid", action="append", required=True, metavar="KEY=SPEC",
+                    help="grid axis (repeatable): a scenario field or x0_scale, and a TOML "
+                         "list [10,20,30] / [band,periodic] or lin:lo:hi:n / log:lo:hi:n")
+    sp.add_argument("--out", help="sweep folder (default runs/sweep-NAME-KEYS)")
+    sp.add_argument("--workers", type=int, help="local processes (default: all cores; "
+                                                 "1 runs in this process)")
+    sp.add_argument("--resume", action="store_true",
+                    help="keep the rows already in the folder's journal, run the rest")
+    sp.add_argument("--dask", metavar="ADDRESS",
+                    help="run on a Dask distributed scheduler (needs smcone[dask])")
+    sp.add_argument("--force", action="store_true", help="start over in an existing folder")
+    sp.add_argument("--no-figures", action="store_true", help="skip sweep.png")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(fn=cmd_sweep)
+
+    sp = sub.add_parser("study", help="run a named study of the paper's claims and write a "
+                                      "report")
+    sp.add_argument("study", choices=["global-bound"],
+                    help="global-bound: inter-event times vs |x0|, rule ablation, dt, "
+                         "Monte Carlo (docs/study_global_bound.md)")
+    sp.add_argument("--out", help="folder (default runs/study-global-bound)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing folder")
+    sp.add_argument("--quick", action="store_true", help="fewer points (about a minute)")
+    sp.add_argument("--workers", type=int, help="processes (default: all cores; 1 runs in "
+                                                 "this process)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo states")
+    sp.set_defaults(fn=cmd_study)
     return p
 
 
