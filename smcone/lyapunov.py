@@ -78,21 +78,21 @@ def common_lyapunov(mats: list[np.ndarray], *, tol: float = 1e-10,
     basis = _sym_basis(k)
     m = len(basis)
     nb = len(mats) + 2  # Lyapunov blocks, P >= tI, I - P >= 0
-    I = np.eye(k)
+    eye = np.eye(k)
 
     def blocks_of(P: np.ndarray, t: float) -> list[np.ndarray]:
-        out = [-(M.T @ P + P @ M) - t * I for M in mats]
-        out.append(P - t * I)
-        out.append(I - P)
+        out = [-(M.T @ P + P @ M) - t * eye for M in mats]
+        out.append(P - t * eye)
+        out.append(eye - P)
         return out
 
     # derivative of each block w.r.t. each variable (p_1..p_m, t)
     dblocks = []
     for E in basis:
         dblocks.append([-(M.T @ E + E @ M) for M in mats] + [E, -E])
-    dblocks.append([-I] * len(mats) + [-I, np.zeros((k, k))])
+    dblocks.append([-eye] * len(mats) + [-eye, np.zeros((k, k))])
 
-    P = 0.5 * I
+    P = 0.5 * eye
     t = min(np.linalg.eigvalsh(B)[0] for B in blocks_of(P, 0.0)[:-1]) - 1.0
     y = np.array([P[i, j] for i in range(k) for j in range(i, k)] + [t])
 

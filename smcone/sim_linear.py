@@ -225,8 +225,9 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
                     step *= 2
             n_located += 1
             times.append((t_a + tau, rule.name, tau))
-        main = [p for p, r in zip(times, np.nonzero(new)[0]) if r < R]
-        esc = [p for p, r in zip(times, np.nonzero(new)[0]) if r >= R]
+        fired = np.nonzero(new)[0]
+        main = [p for p, r in zip(times, fired, strict=True) if r < R]
+        esc = [p for p, r in zip(times, fired, strict=True) if r >= R]
         cands = esc[:]
         if main and (not trig.require_all or latched_before[:R].sum() + len(main) == R):
             cands.append((max if trig.require_all else min)(main, key=lambda p: p[0]))
