@@ -207,12 +207,14 @@ class TestContent:
         np.testing.assert_array_equal(_scalars(_timed(data["/sliding/s_at_trigger"])), res.s[idx])
         np.testing.assert_array_equal(_scalars(_timed(data["/input/u_at_trigger"])), res.u[idx])
 
-    def test_rerun_float_seconds_would_truncate(self):
-        # Why recording.to_ns exists: rerun's own float conversion floors.
-        t = np.arange(1026) * 1e-3  # 1.025 * 1e9 == 1024999999.9999999 in floating point
-        col = rr.TimeColumn("t", duration=t)
-        assert col.times.cast(pa.int64()).to_pylist()[1025] == 1_024_999_999
+    def test_to_ns_rounds_where_float_seconds_would_truncate(self):
+        # Why recording.to_ns exists: rerun 0.41's float conversion floors
+        # (1.025 * 1e9 == 1024999999.9999999 in floating point); later releases round.
+        t = np.arange(1026) * 1e-3
         assert recording.to_ns(t).astype(np.int64)[1025] == 1_025_000_000
+        floored = rr.TimeColumn("t", duration=t).times.cast(pa.int64()).to_pylist()[1025]
+        if rr.__version__.startswith("0.41."):
+            assert floored == 1_024_999_999
 
     def test_cone_membership(self, linear_rrd):
         res, out = linear_rrd
