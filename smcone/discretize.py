@@ -128,19 +128,27 @@ class StepMap:
             def exact(tau: float) -> np.ndarray:
                 return (scipy.linalg.expm(self._F * tau) @ z)[:self.n]
             return exact
-        V = np.empty((self._taylor_terms, z.size))
-        V[0] = z
-        for k in range(1, self._taylor_terms):
-            V[k] = (self._F @ V[k - 1]) / k
-        Vn = V[::-1, :self.n].copy()  # highest power first, for Horner
+        K, n = self._taylor_terms, self.n
+        Vt = (self._taylor_stack @ z).reshape(K, n)  # rows: top of F^k z / k!
+        powers = np.arange(K, dtype=float)
 
         def taylor(tau: float) -> np.ndarray:
-            acc = Vn[0].copy()
-            for row in Vn[1:]:
-                acc *= tau
-                acc += row
-            return acc
+            return (tau ** powers) @ Vt
         return taylor
+
+    @property
+    def _taylor_stack(self) -> np.ndarray:
+        """``(F^k / k!)[:n]`` for k < terms, stacked, shape (terms * n, n + 4)."""
+        if not hasattr(self, "_tstack"):
+            K, n = self._taylor_terms, self.n
+            M = np.eye(self._F.shape[0])
+            rows = []
+            for k in range(K):
+                if k:
+                    M = (self._F @ M) / k
+                rows.append(M[:n])
+            self._tstack = np.vstack(rows)
+        return self._tstack
 
     @property
     def _taylor_terms(self) -> int | None:

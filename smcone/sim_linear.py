@@ -27,6 +27,7 @@ from .disturbances import Disturbance
 from .plant import LinearPlant
 from .result import SimResult, Status
 from .strategy import Controller
+from .triggers import bind_rule
 
 __all__ = ["simulate", "simulate_fixed", "simulate_exact", "SIMULATORS"]
 
@@ -209,10 +210,10 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
         seg = smap.segment(x_a, u, coef, off)
         for r in np.nonzero(new)[0]:
             rule = trig.all_rules[r]
+            g1 = bind_rule(rule, controller.sample)
 
-            def g(tau, rule=rule):
-                return float(rule.guard(np.array([t_a + tau]), seg(tau)[None, :],
-                                        controller.sample)[0])
+            def g(tau, g1=g1):
+                return g1(t_a + tau, seg(tau))
 
             h = t_b - t_a
             if g(0.0) >= 0:
