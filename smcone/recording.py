@@ -355,16 +355,16 @@ def _log_triggers(rec: rr.RecordingStream, result: SimResult, chunk_rows: int) -
     dwell = np.asarray(result.trigger_dwell, dtype=bool)
     if dwell.shape != (m,):
         dwell = np.zeros(m, dtype=bool)
-    texts, levels = [], []
-    for i in range(m):
-        msg = (f"#{i} t={tt[i]:.6f} s  rule={result.trigger_rule[i]}  "
-               f"mode={result.trigger_mode[i]}  "
-               f"Δt_prev={_fmt(since[i])}  Δt_next={_fmt(until[i])}  "
-               f"bound={_fmt(float(result.trigger_bound[i]))}")
-        if dwell[i]:
-            msg += "  (delayed by min dwell)"
-        texts.append(msg)
-        levels.append("WARN" if dwell[i] else "INFO")
+    # Built from Python lists in comprehensions (thousands of triggers: no per-item calls).
+    prev, nxt, bnd = (_fmt_all(v) for v in (since, until,
+                                             np.asarray(result.trigger_bound, dtype=float)))
+    rules, modes, dw = (np.asarray(result.trigger_rule).tolist(),
+                        np.asarray(result.trigger_mode).tolist(), dwell.tolist())
+    texts = [f"#{i} t={ti:.6f} s  rule={ru}  mode={mo}  Δt_prev={pv}  Δt_next={nx}  bound={bo}"
+             + ("  (delayed by min dwell)" if dl else "")
+             for i, (ti, ru, mo, pv, nx, bo, dl) in
+             enumerate(zip(tt.tolist(), rules, modes, prev, nxt, bnd, dw, strict=True))]
+    levels = ["WARN" if dl else "INFO" for dl in dw]
     for i in range(0, m, chunk_rows):
         rec.send_columns("/events",
                          indexes=[rr.TimeColumn(TIMELINE, duration=tt_ns[i:i + chunk_rows])],
@@ -374,6 +374,11 @@ def _log_triggers(rec: rr.RecordingStream, result: SimResult, chunk_rows: int) -
 
 def _fmt(v: float) -> str:
     return "—" if not math.isfinite(v) else f"{v:.6g} s"
+
+
+def _fmt_all(values: np.ndarray) -> list[str]:
+    """:func:`_fmt` of every entry."""
+    return [f"{v:.6g} s" if v - v == 0.0 else "—" for v in values.tolist()]
 
 
 # mujoco.mjtGeom values (stable across MuJoCo versions).
