@@ -80,6 +80,16 @@ class _Run:
         bad = ~(nrm <= self.limit ** 2)
         return int(bad.argmax()) if bad.any() else -1
 
+    def stopped_by(self, u: float) -> bool:
+        """After a trigger: stop (and set the status) on a non-finite ``u`` or the Zeno guard."""
+        if not math.isfinite(u):
+            self.status = Status.NAN_CONTROL
+        elif self.ctrl.capped:
+            self.status = Status.ZENO
+        else:
+            return False
+        return True
+
     def finish(self, name: str, k: int, extras=None) -> SimResult:
         s = self.ctrl.strategy
         self.U[k] = self.ctrl.u
@@ -141,11 +151,7 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
                 if len(log) == n_log:
                     quiet += 1
                     continue
-                if not math.isfinite(u):
-                    run.status = Status.NAN_CONTROL
-                    return run.finish("fixed", k)
-                if controller.capped:
-                    run.status = Status.ZENO
+                if run.stopped_by(u):
                     return run.finish("fixed", k)
                 Eu, quiet = E0 * u, 0
             L = 2 * _SEQUENTIAL_BELOW
@@ -171,11 +177,7 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
         U[k:k + j + 1] = u
         k += j + 1
         u = controller.trigger(t[k], X[k], res.rule, res.dwell)
-        if not math.isfinite(u):
-            run.status = Status.NAN_CONTROL
-            return run.finish("fixed", k)
-        if controller.capped:
-            run.status = Status.ZENO
+        if run.stopped_by(u):
             return run.finish("fixed", k)
         L = max(4, min(2 * (j + 1), run.block))
     return run.finish("fixed", N)
@@ -285,8 +287,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
             t_star, x_star, name, dwell = locate(k, t_a, x_a, float(t[k + 1]), G_b, latched,
                                                  rule_b)
             u = controller.trigger(t_star, x_star, name, dwell)
-            if not math.isfinite(u) or controller.capped:
-                run.status = Status.NAN_CONTROL if not math.isfinite(u) else Status.ZENO
+            if run.stopped_by(u):
                 return run.finish("exact", k, {"n_located": n_located})
             if t_star == t[k + 1]:
                 X[k + 1] = x_star

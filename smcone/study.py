@@ -862,11 +862,9 @@ def _figure(w: float, h: float):
 
 
 def _style(ax) -> None:
-    ax.tick_params(labelsize=_FS["tick"])
-    ax.grid(True, which="major", color="0.88", lw=0.6)
-    ax.set_axisbelow(True)
-    for side in ("top", "right"):
-        ax.spines[side].set_visible(False)
+    from .plots import _style as style  # one look for every figure of the package
+
+    style(ax)
 
 
 def _save(fig, path: Path) -> Path:
