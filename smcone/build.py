@@ -7,7 +7,6 @@ simulator receives the same plant, controller and disturbance for the same scena
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 from typing import Any
 
@@ -149,7 +148,3 @@ def mujoco_kwargs(scen: Scenario) -> dict[str, Any]:
         kw["model_path"] = m["model"]
     return kw
 
-
-def finite_or_none(v: float) -> float | None:
-    """JSON-friendly float."""
-    return float(v) if v is not None and math.isfinite(v) else None

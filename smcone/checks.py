@@ -101,13 +101,9 @@ def _fmt(v: float | None) -> str:
     return "n/a" if v is None else f"{v:.3g} s"
 
 
-def _angle_to_plane(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.arccos(np.clip(abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b)), 0, 1)))
-
-
 def _dihedral(a: np.ndarray, b: np.ndarray) -> float:
     """Angle between the hyperplanes with normals ``a`` and ``b``, in [0, π/2]."""
-    return _angle_to_plane(a, b)
+    return float(np.arccos(np.clip(abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b)), 0, 1)))
 
 
 def format_checks(checks: list[Check]) -> str:
