@@ -923,7 +923,6 @@ class _Run:
 
         steps_append, sizes_append = ev.steps.append, ev.sizes.append
         fast_law = table and same_law
-        cdir = 1.0 / dscale
         F1 = F + 1
 
         def trigger(Y: np.ndarray, idx: np.ndarray, k: int) -> None:
@@ -978,21 +977,7 @@ class _Run:
                 is1 = new.view(bool)
                 IS1[idx] = is1
                 IS0[idx] = ~is1
-            # the rules' sample data
-            if xsd_rows:
-                v = Ys[:n] * divide(cdir, nrm)
-                for i in range(n):
-                    xsd_rows[i][idx] = v[i]
-            for i in range(len(xs_rows)):
-                xs_rows[i][idx] = Ys[i]
-            for row, a in acs_l:
-                a[idx] = Ys[row]
-            for th, sigma, beta in rel:
-                th[idx] = sigma * nrm + beta
-            if need_ts:
-                ts[idx] = t[k]
-                if md > 0:
-                    tok[idx] = t[k] + md * (1 - 1e-12)
+            set_samples(Ys, idx, nrm, k)  # the rules' sample data
             # guards on the new control value, and the trigger cap
             if nan_possible and not isfinite(add_reduce(u)):
                 bad = ~np.isfinite(u)
