@@ -15,30 +15,17 @@ import numpy as np
 from .bounds import condition_9
 from .disturbances import Disturbance, make_disturbance
 from .errors import ModelError, PlantError, ScenarioError, SurfaceError
-from .plant import LinearPlant
+from .plant import QUADROTOR_STATES, LinearPlant
+from .plant import quadrotor_pitch_matrices as quadrotor_matrices
 from .result import SimResult
 from .scenario import FIELDS, Scenario
+from .simulators import SIMULATORS
 from .strategy import Controller, Strategy, StrategyParams, build_strategy
 from .surfaces import SlidingSurfaces
 
-__all__ = ["Setup", "setup", "run", "horizon", "quadrotor_matrices", "QUADROTOR_STATES",
-           "scenario_model", "quadrotor_params", "mujoco_kwargs", "sixdof_kwargs"]
-
-QUADROTOR_STATES = ("position", "velocity", "pitch", "pitch_rate", "actuator")
-
-
-def quadrotor_matrices(g: float, K_m: float, l: float, inertia: float,
-                       omega: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (33): the linearised quadrotor pitch axis, ``A`` (5, 5) and ``B`` (5,)."""
-    A = np.zeros((5, 5))
-    A[0, 1] = 1.0
-    A[1, 2] = g
-    A[2, 3] = 1.0
-    A[3, 4] = 2 * K_m * l / inertia
-    A[4, 4] = -omega
-    B = np.array([0.0, 0.0, 0.0, 0.0, omega])
-    return A, B
-
+__all__ = ["Setup", "setup", "run", "horizon", "make_plant", "scenario_extras",
+           "quadrotor_matrices", "QUADROTOR_STATES", "scenario_model", "quadrotor_params",
+           "mujoco_kwargs", "sixdof_kwargs"]
 
 @dataclasses.dataclass(frozen=True)
 class Setup:
@@ -114,7 +101,7 @@ def setup(scen: Scenario) -> Setup:
         dist = make_disturbance(scen["disturbance.kind"], **scen.disturbance_params())
     except ValueError as exc:
         raise _field_error("disturbance", exc) from None
-    if dist.peak > plant.d_max * (1 + 1e-12):
+    if not plant.admits(dist.peak):
         raise ScenarioError(f"disturbance: its peak {dist.peak:g} exceeds plant.d_max = "
                             f"{plant.d_max:g} (the theorems assume |d| <= d_max)")
     if scen["strategy"] in ("theorem1", "theorem3", "practical_cone"):
@@ -189,25 +176,34 @@ def horizon(scen: Scenario, *, simulator: str | None = None,
             "horizon_rounded": rounded, "horizon_note": note}
 
 
-def run(scen: Scenario, *, simulator: str | None = None) -> tuple[SimResult, Setup]:
+def run(scen: Scenario, *, simulator: str | None = None,
+        controller: Any = None) -> tuple[SimResult, Setup]:
     """Run a scenario with its (or the given) simulator.
 
     The horizon is checked first (:func:`horizon`): bad horizons are ``ScenarioError``.
+    ``controller`` replaces the scenario's fresh :meth:`Setup.controller` (see
+    :func:`smcone.simulate` for what each simulator asks of it). The simulator is looked
+    up in :data:`smcone.simulators.SIMULATORS`; ``mujoco`` runs the planar rig or, for a
+    free-body model, the 6-DOF loop (:func:`smcone.quad6dof.simulate_6dof`).
     """
     su = setup(scen)
-    sim = simulator or scen["simulator"]
+    name = simulator or scen["simulator"]
+    sim = SIMULATORS.get(name)
+    if sim is None or not sim.scenario:
+        from .simulators import SCENARIO_SIMULATORS
+
+        raise ScenarioError(f"simulator: expected one of {list(SCENARIO_SIMULATORS)}, got "
+                            f"{name!r}")
     g = scen.table("guards")
-    if sim == "mujoco":
+    ctrl = su.controller() if controller is None else controller
+    if sim.plant == "mujoco":
         loaded = scenario_model(scen)  # MuJoCo only when asked for
-        horizon(scen, simulator=sim, model=loaded.model)
-        ctrl = su.controller()
+        horizon(scen, simulator=name, model=loaded.model)
         if loaded.kind == "free":
             from .quad6dof import simulate_6dof
             result = simulate_6dof(ctrl, su.disturbance, su.x0, **sixdof_kwargs(scen, loaded))
         else:
-            from .sim_mujoco import simulate_mujoco
-            result = simulate_mujoco(ctrl, su.disturbance, su.x0,
-                                     **mujoco_kwargs(scen, loaded))
+            result = sim(ctrl, su.disturbance, su.x0, **mujoco_kwargs(scen, loaded))
             _planar_saturation(result, loaded.model)
         n_sat = result.extras["saturated_periods"]
         if n_sat:
@@ -220,13 +216,29 @@ def run(scen: Scenario, *, simulator: str | None = None) -> tuple[SimResult, Set
                              model_source=str(loaded.source), model_template=loaded.template,
                              model_notes=list(loaded.notes))
     else:
-        from .sim_linear import simulate
-        horizon(scen, simulator=sim)
-        result = simulate(su.plant, su.controller(), su.disturbance, su.x0, simulator=sim,
-                          t_final=scen["t_final"], dt=scen["dt"],
-                          divergence_norm=g["divergence_norm"],
-                          divergence_ratio=g["divergence_ratio"])
+        horizon(scen, simulator=name)
+        result = sim(su.plant, ctrl, su.disturbance, su.x0, t_final=scen["t_final"],
+                     dt=scen["dt"], divergence_norm=g["divergence_norm"],
+                     divergence_ratio=g["divergence_ratio"])
     return result, su
+
+
+def scenario_extras(su: Setup) -> dict[str, Any]:
+    """Scenario-level facts recorded beside the run metrics in ``summary.json``."""
+    from .lyapunov import common_lyapunov
+
+    M = su.surfaces.reduced_matrices()
+    cl = common_lyapunov([M["c_hat"], M["c_check"]])
+    return {
+        "theta": su.surfaces.theta,
+        "theta_over_pi": su.surfaces.theta / np.pi,
+        "cone_opening": su.surfaces.opening,
+        "surface_inside_cone": su.surfaces.surface_inside_cone,
+        "common_lyapunov_exists": cl.exists,
+        "common_lyapunov_margin": cl.margin,
+        "mode_switch": su.params.mode_switch,
+        "overrides": list(su.scenario.overrides),
+    }
 
 
 def _planar_saturation(result: SimResult, model) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 __all__ = ["SmconeError", "PlantError", "SurfaceError", "ScenarioError", "ModelError",
-           "DesignError", "OutputError"]
+           "DesignError", "OutputError", "MissingDependency", "ExecutorError"]
 
 
 class SmconeError(Exception):
@@ -32,3 +32,11 @@ class DesignError(SmconeError, ValueError):
 
 class OutputError(SmconeError, OSError):
     """An output folder cannot be written: a file, read-only, or locked by another run."""
+
+
+class MissingDependency(SmconeError, ImportError):
+    """An optional package (``pyarrow``, ``distributed``) is needed and not installed."""
+
+
+class ExecutorError(SmconeError, RuntimeError):
+    """The executor failed (a worker process died, the Dask scheduler is unreachable)."""

@@ -29,7 +29,7 @@ from .result import SimResult, Status, check_record_size, horizon_steps, stop_me
 from .strategy import Controller
 from .triggers import LATCHED, NEVER, bind_rule, decide, dwell_end
 
-__all__ = ["simulate", "simulate_fixed", "simulate_exact", "SIMULATORS", "divergence_limit",
+__all__ = ["simulate", "simulate_fixed", "simulate_exact", "divergence_limit",
            "record_row_bytes"]
 
 _SNAP = 1e-11  # s: a located instant this close to a grid point is taken on the grid
@@ -51,9 +51,7 @@ def _check_inputs(plant: LinearPlant, disturbance: Disturbance, x0: np.ndarray,
         raise ValueError("x0 has non-finite entries")
     n_steps = horizon_steps(t_final, dt)
     check_record_size(n_steps + 1, record_row_bytes(plant.n), t_final=t_final, dt=dt)
-    if disturbance.peak > plant.d_max * (1 + 1e-12):
-        raise ValueError(f"disturbance peak {disturbance.peak:g} exceeds the plant's "
-                         f"d_max = {plant.d_max:g}")
+    plant.check_disturbance(disturbance.peak)
     return x0
 
 
@@ -78,7 +76,7 @@ def divergence_limit(x0: np.ndarray, divergence_norm: float,
     return float(divergence_norm), f"{divergence_norm:.3g} (guards.divergence_norm)"
 
 
-class _Run:
+class _LinearRun:
     """Shared bookkeeping of one linear run."""
 
     def __init__(self, plant, controller, disturbance, x0, t_final, dt, divergence_norm,
@@ -168,8 +166,8 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
         ``simulator = "fixed"``.
     """
     x0 = _check_inputs(plant, disturbance, x0, t_final, dt)
-    run = _Run(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
-               divergence_ratio)
+    run = _LinearRun(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
+                     divergence_ratio)
     X, U, t, N = run.X, run.U, run.t, run.N
     u = controller.reset(0.0, x0)
     Phi, E0, W, log, lim2 = run.map.Phi, run.map.E[0], run.W, controller.log, run.limit ** 2
@@ -238,8 +236,8 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     input in force at ``t_k``.
     """
     x0 = _check_inputs(plant, disturbance, x0, t_final, dt)
-    run = _Run(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
-               divergence_ratio)
+    run = _LinearRun(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
+                     divergence_ratio)
     X, U, t, N, smap = run.X, run.U, run.t, run.N, run.map
     u = controller.reset(0.0, x0)
     n_located = 0
@@ -349,16 +347,13 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     return run.finish("exact", N, {"n_located": n_located})
 
 
-#: ``name -> simulator``; every simulator takes the same arguments.
-SIMULATORS = {"fixed": simulate_fixed, "exact": simulate_exact}
-
-
 def simulate(plant: LinearPlant, controller: Controller, disturbance: Disturbance,
              x0: np.ndarray, *, simulator: str = "fixed", **kwargs) -> SimResult:
-    """Dispatch to the linear simulator named ``simulator`` (``fixed`` or ``exact``)."""
-    try:
-        fn = SIMULATORS[simulator]
-    except KeyError:
-        raise ValueError(f"simulator must be one of {sorted(SIMULATORS)} for a linear "
-                         f"plant, got {simulator!r}") from None
-    return fn(plant, controller, disturbance, x0, **kwargs)
+    """Dispatch to the linear simulator named ``simulator`` (``fixed`` or ``exact``; the
+    names of :data:`smcone.simulators.LINEAR_SIMULATORS`)."""
+    from .simulators import LINEAR_SIMULATORS, SIMULATORS
+
+    if simulator not in LINEAR_SIMULATORS:
+        raise ValueError(f"simulator must be one of {sorted(LINEAR_SIMULATORS)} for a "
+                         f"linear plant, got {simulator!r}")
+    return SIMULATORS[simulator](plant, controller, disturbance, x0, **kwargs)

@@ -29,6 +29,7 @@ import numpy as np
 
 from .disturbances import Disturbance
 from .mujoco_model import DEFAULT_MODEL_PATH, AltitudeGains, PitchAxis, QuadrotorParams, load_model
+from .plant import QUADROTOR_STATES
 from .result import SimResult, Status, check_record_size, horizon_steps, stop_message
 from .strategy import Controller
 
@@ -36,7 +37,7 @@ __all__ = ["MujocoLoop", "check_loop_inputs", "simulate_mujoco", "control_subste
            "STATE_NAMES", "BodyLimits", "judge_body", "record_row_bytes"]
 
 #: Names of the paper's states, in order.
-STATE_NAMES = ("position", "velocity", "pitch", "pitch_rate", "actuator")
+STATE_NAMES = QUADROTOR_STATES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,14 +149,13 @@ def check_loop_inputs(controller: Controller, disturbance: Disturbance, x0: np.n
                          f"{STATE_NAMES}, got x0 of shape {x0.shape} and n = {plant.n}")
     if not np.all(np.isfinite(x0)):
         raise ValueError(f"x0 must be finite, got {x0}")
-    if disturbance.peak > plant.d_max:
-        raise ValueError(f"disturbance peak {disturbance.peak} exceeds the plant's bound "
-                         f"d_max = {plant.d_max}")
+    plant.check_disturbance(disturbance.peak)
     if not (t_final > 0 and math.isfinite(t_final)):
         raise ValueError(f"t_final must be a positive number, got {t_final}")
     if int(record_every) != record_every or record_every < 1:
         raise ValueError(f"record_every must be an integer >= 1, got {record_every}")
     return x0
+
 
 class MujocoLoop:
     """One closed-loop run on the MuJoCo pitch axis, advanced one control period at a time.

@@ -300,10 +300,10 @@ STRATEGIES: dict[str, Callable] = {
     "theorem1": _theorem1,
     "theorem3": _theorem3,
     "practical_cone": _practical_cone,
-    "rule6_only": _rule6_only,
     "band": _band,
     "periodic": _periodic,
     "continuous": _continuous,
+    "rule6_only": _rule6_only,
 }
 
 

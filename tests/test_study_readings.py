@@ -1,4 +1,4 @@
-"""The readings study (smcone/study_readings.py, docs/study_readings.md).
+"""The readings study (smcone/studies/readings*.py, docs/study_readings.md).
 
 The committed document is the output of ``smcone study readings --doc
 docs/study_readings.md``; these tests regenerate some of its rows (the cheap ones) and
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from smcone import build, scenario
-from smcone import study_readings as sr
 from smcone.cli import main
 from smcone.sim_linear import simulate_fixed
+from smcone.studies import readings as sr
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "study_readings.md"
 
@@ -98,7 +98,7 @@ def test_robustness_subset_pinned(doc_text):
 def test_batched_robustness_run_equals_fixed_simulator():
     x0 = sr.robustness_states(1, 0)[2]  # |x0| = 254
     sc = scenario.load("example3", ["t_final=6.0", "triggers.mode_switch=at_trigger",
-                                    "x0=" + sr._vec(x0)])
+                                    "x0=" + sr.vector_text(x0)])
     su = build.setup(sc)
     ref = simulate_fixed(su.plant, su.controller(), su.disturbance, su.x0, t_final=6.0,
                          dt=1e-3)

@@ -1,0 +1,345 @@
+"""Executors: run a row function over tasks in this process, on local processes or on Dask.
+
+:func:`run_tasks` is the executor (yields ``(index, row)`` as rows arrive); :func:`run_all`
+runs every distinct task once and returns the rows in task order. Workers run one BLAS
+thread (:func:`blas_threads`); a dead worker raises
+:class:`~smcone.errors.ExecutorError`. :class:`Progress` draws the progress line.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TextIO
+
+from ..errors import ExecutorError, MissingDependency
+from .tasks import Task
+
+__all__ = ["run_tasks", "run_all", "Progress", "blas_threads", "openblas_libraries",
+           "check_dask"]
+
+
+# -- BLAS threads --------------------------------------------------------------------------
+_BLAS_SYMBOLS = (("openblas_set_num_threads", "openblas_get_num_threads"),
+                 ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+                 ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+                 ("openblas_set_num_threads64_", "openblas_get_num_threads64_"))
+
+
+def openblas_libraries() -> list[tuple[Callable[[int], None], Callable[[], int]]]:
+    """(set, get) thread-count functions of every OpenBLAS mapped into this process
+    (Linux; numpy and scipy each bundle one; elsewhere an empty list)."""
+    if not sys.platform.startswith("linux"):
+        return []
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh
+                            if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for set_name, get_name in _BLAS_SYMBOLS:
+            setter = getattr(lib, set_name, None)
+            getter = getattr(lib, get_name, None)
+            if setter is not None and getter is not None:
+                setter.argtypes, setter.restype = [ctypes.c_int], None
+                getter.argtypes, getter.restype = [], ctypes.c_int
+                out.append((setter, getter))
+                break
+    return out
+
+
+@contextlib.contextmanager
+def blas_threads(n: int = 1):
+    """Run with ``n`` BLAS threads, then restore.
+
+    The runs of this package use tiny matrices: OpenBLAS threads gain nothing and spin
+    beside the simulation (a serial run keeps a second core busy, and on a loaded machine
+    runs up to 2x slower). threadpoolctl if installed, else the OpenBLAS libraries mapped
+    into the process.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        libs = openblas_libraries()
+        before = [get() for _, get in libs]
+        for set_, _ in libs:
+            set_(n)
+        try:
+            yield
+        finally:
+            for (set_, _), k in zip(libs, before, strict=True):
+                set_(k)
+    else:
+        with threadpool_limits(n):
+            yield
+
+
+def _init_worker() -> None:
+    # Ctrl-C goes to the whole process group: the parent handles it (journal, shutdown).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"  # for any BLAS loaded later
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        for set_, _ in openblas_libraries():
+            set_(1)
+    else:
+        threadpool_limits(1)
+
+
+def _mp_context():
+    import multiprocessing as mp
+
+    # fork on Linux: workers start in milliseconds with the parent's imports (no threads
+    # are running in the parent when the pool starts); elsewhere the platform default.
+    if sys.platform.startswith("linux"):
+        return mp.get_context("fork")
+    return mp.get_context()
+
+
+def _warm_imports(tasks: Sequence[Task]) -> None:
+    # Forked workers inherit these instead of importing them each.
+    from .. import build, metrics, scenario, sim_linear  # noqa: F401
+
+    if any(t.simulator == "mujoco" or any("mujoco" in o for o in t.overrides)
+           for t in tasks) or scenario.load(tasks[0].scenario)["simulator"] == "mujoco":
+        from .. import sim_mujoco  # noqa: F401
+
+
+# -- executors -----------------------------------------------------------------------------
+RowFn = Callable[[Any], dict[str, Any]]
+
+
+@contextlib.contextmanager
+def _in_process(fn: RowFn, tasks: Sequence[Any]):
+    with blas_threads(1):
+        yield ((i, fn(t)) for i, t in enumerate(tasks))
+
+
+@contextlib.contextmanager
+def _local_pool(fn: RowFn, tasks: Sequence[Any], workers: int):
+    _warm_imports(tasks)
+    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                                initializer=_init_worker)
+    futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+    try:
+        yield ((futs[f], f.result()) for f in cf.as_completed(futs))
+    except cf.process.BrokenProcessPool as exc:
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise ExecutorError(f"a worker process died ({exc}); the finished rows are in the "
+                            f"journal, rerun with --resume to finish") from None
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        ex.shutdown(wait=True)
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise MissingDependency("--dask needs the optional package 'distributed': "
+                                "pip install 'smcone[dask]'") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def _dask_pool(fn: RowFn, tasks: Sequence[Any], address: str):
+    distributed = _distributed()
+    try:
+        client = distributed.Client(address)
+    except (OSError, TimeoutError) as exc:
+        raise ExecutorError(f"--dask: cannot connect to the scheduler at {address!r}: "
+                            f"{exc}") from None
+    futs = [client.submit(fn, t, pure=False) for t in tasks]
+    index = {f.key: i for i, f in enumerate(futs)}
+    try:
+        yield ((index[f.key], f.result()) for f in distributed.as_completed(futs))
+    finally:
+        with contextlib.suppress(Exception):
+            client.cancel(futs)
+        client.close()
+
+
+def check_dask(address: str | None) -> None:
+    """Raise :class:`MissingDependency` if ``address`` is given and Dask is not installed."""
+    if address:
+        _distributed()
+
+
+@contextlib.contextmanager
+def run_tasks(fn: RowFn, tasks: Sequence[Any], *, workers: int | None = None,
+              dask: str | None = None) -> Iterator[Iterator[tuple[int, dict[str, Any]]]]:
+    """Context manager: map ``fn`` over ``tasks``; yields an iterator of ``(index, row)``.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(task) -> row``, a module-level function (it is pickled for the workers); it
+        should not raise (see :func:`run_row`).
+    tasks : sequence
+        :class:`Task` objects or subclasses.
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``, at most one per task); 1 runs in
+        this process (with one BLAS thread).
+    dask : str, optional
+        A Dask scheduler address (``tcp://host:8786``): run there instead.
+
+    Yields
+    ------
+    iterator of (int, dict)
+        The task's position in ``tasks`` and its row, in completion order.
+
+    Raises
+    ------
+    ExecutorError
+        A worker process died, or the Dask scheduler is unreachable.
+    MissingDependency
+        ``dask`` given without ``distributed`` installed.
+    """
+    n = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
+    if not tasks:
+        ctx: Any = contextlib.nullcontext(iter(()))
+    elif dask:
+        ctx = _dask_pool(fn, tasks, dask)
+    elif n == 1:
+        ctx = _in_process(fn, tasks)
+    else:
+        ctx = _local_pool(fn, tasks, n)
+    with ctx as it:
+        yield it
+
+
+def run_all(fn: RowFn, tasks: Sequence[Task], *, workers: int | None = None,
+            dask: str | None = None, cost: Callable[[Task], float] | None = None,
+            progress: bool = False, stream: TextIO | None = None,
+            label: str = "runs") -> list[dict[str, Any]]:
+    """Run every distinct task once (by :attr:`Task.identity`); rows in ``tasks`` order.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(task) -> row`` (see :func:`run_tasks`).
+    tasks : sequence of Task
+        Tasks with equal identities share one run (and get a copy of its row).
+    workers, dask
+        As for :func:`run_tasks`.
+    cost : callable, optional
+        Rough relative cost of a task: the costly ones start first (rows do not depend
+        on the order).
+    progress : bool
+        Draw a :class:`Progress` on ``stream`` labelled ``label``.
+
+    Returns
+    -------
+    list of dict
+        One row per task (copies), in the order of ``tasks``.
+    """
+    unique: dict[tuple, Task] = {}
+    for t in tasks:
+        unique.setdefault(t.identity, t)
+    order = list(unique)
+    if cost is not None:
+        order.sort(key=lambda k: -cost(unique[k]))
+    todo = [unique[k] for k in order]
+    done: dict[tuple, dict[str, Any]] = {}
+    bar: Progress | None = None
+    try:
+        with run_tasks(fn, todo, workers=workers, dask=dask) as it:
+            bar = Progress(len(todo), 0, progress, stream, label=label)
+            for i, row in it:
+                done[order[i]] = row
+                bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return [dict(done[t.identity]) for t in tasks]
+
+
+# -- progress ------------------------------------------------------------------------------
+class Progress:
+    """tqdm if installed, else one self-overwriting stderr line (rate and ETA).
+
+    Parameters
+    ----------
+    total : int
+        Number of rows in all.
+    initial : int
+        Rows already done (taken from a journal).
+    enabled : bool
+        Draw anything at all (nothing is drawn when ``initial == total`` either).
+    stream : TextIO, optional
+        Default stderr.
+    label : str
+        Shown before the counts (``sweep``, ``study``).
+    """
+
+    def __init__(self, total: int, initial: int = 0, enabled: bool = True,
+                 stream: TextIO | None = None, label: str = "runs"):
+        self.total, self.done, self.new = total, initial, 0
+        self.stream = stream or sys.stderr
+        self.enabled = enabled and total > initial
+        self.label = label
+        self.bar = None
+        self.t0 = time.perf_counter()
+        self._last = 0.0
+        if not self.enabled:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            self._line(force=True)
+        else:
+            self.bar = tqdm(total=total, initial=initial, unit="run", file=self.stream,
+                            desc=label, dynamic_ncols=True, smoothing=0.1)
+
+    def _line(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now - self._last < 0.5 and self.done < self.total:
+            return
+        self._last = now
+        el = now - self.t0
+        rate = self.new / el if el > 0 else 0.0
+        left = self.total - self.done
+        eta = f"{left / rate:.0f} s" if rate > 0 else "?"
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        self.stream.write(f"\r{self.label} {self.done}/{self.total} ({pct:.0f}%) "
+                          f"{rate:.2f} run/s, ETA {eta}, elapsed {el:.0f} s ")
+        self.stream.flush()
+
+    def update(self) -> None:
+        """One more row done."""
+        self.done += 1
+        self.new += 1
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+        else:
+            self._line()
+
+    def close(self) -> None:
+        """Finish the line (or the bar)."""
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.close()
+        else:
+            self._line(force=True)
+            self.stream.write("\n")
+            self.stream.flush()
