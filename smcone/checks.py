@@ -227,6 +227,8 @@ def hypotheses(su: Setup) -> list[Check]:
                      f", angle(S, Š) = {_dihedral(surf.c, surf.c_check):.4g}; θ = "
                      f"{surf.theta:.4g} (D opens by π-θ = {surf.opening:.4g})"))
     out.extend(_limit_checks(su))
+    if su.strategy.name == "practical_cone" and plant.n > 1:
+        out.append(_reaching_check(su))
     for mode, lim in global_bound_limits(su).items():
         v = lim["min"]
         out.append(Check(f"minimum of mode '{mode}' bound over |x| in [1e-6, 1e9]", None,
@@ -237,6 +239,28 @@ def hypotheses(su: Setup) -> list[Check]:
                          f"radius as printed {om['paper']:.4g}, corrected "
                          f"{om['corrected']:.4g} (Q̃ = I)"))
     return out
+
+
+def _reaching_check(su: Setup) -> Check:
+    """The sampled-reaching condition of :mod:`smcone.reaching` (not a paper hypothesis)."""
+    from .reaching import sampled_reaching
+
+    p, surf = su.params, su.surfaces
+    name = "sampled reaching sees D* along the sliding path from x0 (our condition, see design.md)"
+    if p.mode_switch == "at_trigger":
+        return Check(name, None, "mode_switch = at_trigger: the region is read only at "
+                     "triggers, so no entry is checked on the grid")
+    r = sampled_reaching(su.plant, surf.c, surf.c_hat, surf.c_check, k0=p.k0, k1=p.k1,
+                         sigma=p.sigma, beta=p.beta, delta=p.delta, dt=su.scenario["dt"],
+                         x0=su.x0)
+    if not math.isfinite(r.ratio):
+        return Check(name, None, "A11 - A12 c1^T is not Hurwitz: no sliding path")
+    return Check(name, bool(r.ratio <= 1.0),
+                 f"law (7) moves s by up to {r.step:.3g} per dt = {su.scenario['dt']:g} s "
+                 f"where D* is {r.width:.3g} wide (|x| = {r.at_norm:.3g}, t = {r.at_time:.3g}"
+                 f" s on the path): ratio {r.ratio:.3g} (<= 1 needed); the band alone "
+                 f"suffices up to |x| = {r.band_radius:.3g}, the path peaks at "
+                 f"{r.path_peak:.3g}")
 
 
 def _fmt(v: float | None) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -80,8 +81,10 @@ def _design_command(args: argparse.Namespace) -> str:
                       ("--min-inter-event", args.min_inter_event), ("--band", args.band),
                       ("--reaching-time", args.reaching_time),
                       ("--gain-margin", args.gain_margin)):
-        if val is not None:
-            parts += [flag, str(val)]
+        if val is not None:  # "--poles=-3,-4.5": argparse reads "-3,-4.5" as an option,
+            text = str(val)  # so a value starting with "-" that is no plain number gets "="
+            plain = re.fullmatch(r"-\d+|-\d*\.\d+", text) or not text.startswith("-")
+            parts += [flag, text] if plain else [f"{flag}={text}"]
     return " ".join(parts)
 
 

@@ -35,6 +35,13 @@ form of :mod:`smcone.plant`) and returns a :class:`Design`:
    unstable plant can take far longer than any horizon); the constant
    ``K = (1 + m)(|c^T B| d_max + ν)`` of (21).
 
+6. With the scenario's ``x0``, the band also meets the sampled-reaching condition of
+   :mod:`smcone.reaching`: one control period of law (7) moves ``s`` by at most
+   ``reach_fraction`` (1/2) of the width of ``D*`` along the sliding path from ``x0`` (else
+   the grid can miss the entry and the held law (7) carries the state far past ``S``).
+   Without ``band``, ``δ`` is widened to the narrowest band meeting it; a ``band`` below
+   it is an error naming that band.
+
 Every request that cannot be met raises :class:`~smcone.errors.DesignError` naming the
 target and the best value reached. :func:`scenario_toml` writes a complete scenario with
 each choice explained in comments, values at full precision (``repr``), deterministic.
@@ -57,12 +64,13 @@ from .bounds import BoundContext
 from .errors import DesignError, PlantError, SurfaceError
 from .lyapunov import common_lyapunov
 from .plant import LinearPlant, RegularForm
+from .reaching import ReachingCheck, sampled_reaching
 from .scenario import FIELDS, Scenario
 from .surfaces import SlidingSurfaces
 
 __all__ = ["Design", "default_poles", "design", "design_scenario", "scenario_toml",
            "parse_poles", "verify_toml", "DEFAULT_GAIN_MARGIN", "DEFAULT_DIRECTION_FRACTION",
-           "DEFAULT_LMI_FRACTION", "BAND_FRACTION"]
+           "DEFAULT_LMI_FRACTION", "BAND_FRACTION", "DEFAULT_REACH_FRACTION"]
 
 #: Relative margin of (9) and of ``K > |c^T B| d_max + ν`` (20 %).
 DEFAULT_GAIN_MARGIN = 0.2
@@ -72,6 +80,9 @@ DEFAULT_DIRECTION_FRACTION = 0.5
 BAND_FRACTION = 0.5
 #: Widest cone whose LMI margin is at least this fraction of the margin at ``c`` alone.
 DEFAULT_LMI_FRACTION = 0.25
+#: One control period of law (7) moves ``s`` by at most this fraction of ``D*``'s width
+#: along the sliding path from ``x0`` (:mod:`smcone.reaching`; ``smcone check`` asks <= 1).
+DEFAULT_REACH_FRACTION = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +132,10 @@ class Design:
     reaching_time : float, s
         ``t_r``: ``K(x)`` exceeds (9) by ``|c||x|/t_r`` (reaching at rate ``|s|/t_r``).
     reaching_source : str
+    reach : ReachingCheck or None
+        Sampled-reaching ratio along the sliding path from ``x0`` (None: no ``x0``).
+    reach_fraction : float
+        The largest ratio admitted.
     """
 
     poles: np.ndarray
@@ -160,6 +175,8 @@ class Design:
     cB: float
     reaching_time: float
     reaching_source: str
+    reach: ReachingCheck | None = None
+    reach_fraction: float = DEFAULT_REACH_FRACTION
 
     def report(self) -> str:
         """Human-readable summary of every choice (what ``smcone design`` prints)."""
@@ -181,7 +198,10 @@ class Design:
             f" δ = {self.delta:.6g} ({self.band_rule})",
             f"K(x) = {self.k0:.6g} + {self.k1:.6g}|x| (margin {self.gain_margin:g}, reaching "
             f"time {self.reaching_time:.4g} s: {self.reaching_source}), K = {self.K:.6g}",
-        ])
+        ] + ([] if self.reach is None else [
+            f"sampled reaching: law (7) moves s by at most {self.reach.ratio:.4g} x the width "
+            f"of D* per control period along the sliding path from x0 (<= "
+            f"{self.reach_fraction:g} asked)"]))
 
 
 def _fmt_complex(p: complex) -> str:
@@ -441,7 +461,9 @@ def design(plant: LinearPlant, *, dt: float, poles: Sequence[complex] | None = N
            band: float | None = None, reaching_time: float | None = None,
            gain_margin: float = DEFAULT_GAIN_MARGIN,
            direction_fraction: float = DEFAULT_DIRECTION_FRACTION,
-           lmi_fraction: float = DEFAULT_LMI_FRACTION) -> Design:
+           lmi_fraction: float = DEFAULT_LMI_FRACTION,
+           x0: np.ndarray | None = None,
+           reach_fraction: float = DEFAULT_REACH_FRACTION) -> Design:
     """Design ``c``, ``ĉ``, ``č``, ``n``, ``σ``, ``β``, ``ν``, ``K(x)`` and ``K`` (module doc).
 
     Parameters
@@ -468,6 +490,14 @@ def design(plant: LinearPlant, *, dt: float, poles: Sequence[complex] | None = N
         over ``D*`` between samples, see ``docs/design.md``).
     gain_margin : float
         ``m`` in ``K(x) = (1 + m)(...)`` and ``K = (1 + m)(...)``.
+    x0 : ndarray, shape (n,), optional
+        Initial state: the band ``δ`` must also make the sampled-reaching ratio of
+        :mod:`smcone.reaching` along the sliding path from ``x0`` at most
+        ``reach_fraction`` (without ``band``, ``δ`` is widened until it is; with ``band``,
+        a band too narrow is an error naming the narrowest). None: not required.
+    reach_fraction : float
+        Largest admitted sampled-reaching ratio (one control period of law (7) moves ``s``
+        by at most this fraction of the width of ``D*`` where the state crosses it).
     direction_fraction : float
         ``θ/2n`` at most this fraction of the smaller angle from ``S`` to a boundary.
     lmi_fraction : float
@@ -490,6 +520,8 @@ def design(plant: LinearPlant, *, dt: float, poles: Sequence[complex] | None = N
                           f"{direction_fraction}")
     if not (0 < lmi_fraction < 1):
         raise DesignError(f"lmi_fraction: expected a number in (0, 1), got {lmi_fraction}")
+    if not (0 < reach_fraction <= 1):
+        raise DesignError(f"reach_fraction: expected a number in (0, 1], got {reach_fraction}")
     rf = plant.regular_form()
     n1 = plant.n - 1
     if poles is None:
@@ -592,8 +624,40 @@ def design(plant: LinearPlant, *, dt: float, poles: Sequence[complex] | None = N
 
     k0 = (1 + m) * (abs(cB) * d + beta)
     k1 = (1 + m) * sigma + e1
+    reach = None
+    if x0 is not None:
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+
+        def ratio(dl: float) -> ReachingCheck:
+            return sampled_reaching(plant, c, c_hat, c_check, k0=k0, k1=k1, sigma=sigma,
+                                    beta=beta, delta=dl, dt=dt, x0=x0)
+
+        reach = ratio(delta)
+        if reach.ratio > reach_fraction:
+            # the step does not depend on δ and the width only grows with it: bisection
+            hi = delta * 2.0
+            while ratio(hi).ratio > reach_fraction:
+                hi *= 2.0
+            lo = delta
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if ratio(mid).ratio <= reach_fraction else (mid, hi)
+            need = hi
+            if band is not None:
+                raise DesignError(
+                    f"--band {band:g} is too narrow for the sampled reaching law from x0: "
+                    f"one control period of law (7) moves s by up to {reach.step:.4g} where "
+                    f"D* is {reach.width:.4g} wide (|x| = {reach.at_norm:.4g} on the sliding "
+                    f"path; ratio {reach.ratio:.4g} > {reach_fraction:g}); the narrowest "
+                    f"band meeting it is δ = {need:.6g}, or shorten dt (the step grows like "
+                    f"dt σ, σ ∝ |A| dt)")
+            delta = need
+            nu = delta / per_nu
+            nu_source = (f"widened from {nu_source} so that the sampled-reaching ratio "
+                         f"along the sliding path from x0 is <= {reach_fraction:g}")
+            reach = ratio(delta)
     K = (1 + m) * (abs(cB) * d + nu)
-    reach = _size_bound_min(ctx, sigma, beta, k0, k1)
+    reach_min = _size_bound_min(ctx, sigma, beta, k0, k1)
     half = theta / (2 * n)
     return Design(
         poles=pol, poles_source=poles_source, c=c, c_hat=c_hat, c_check=c_check,
@@ -603,12 +667,23 @@ def design(plant: LinearPlant, *, dt: float, poles: Sequence[complex] | None = N
         direction_fraction=direction_fraction, sigma=sigma, beta=beta, nu=nu,
         nu_source=nu_source, delta=delta, band_rule=band_rule, k0=k0, k1=k1, K=K,
         gain_margin=m,
-        target_inter_event=T, target_source=target_source, reaching_bound_min=reach,
+        target_inter_event=T, target_source=target_source, reaching_bound_min=reach_min,
         band_bound_origin=_band_origin(ctx, nu, m, cB, d),
         direction_bound_sup=math.log1p(norm_A * math.sin(half) / ctx.rho) / norm_A
         if ctx.rho > 0 else math.inf,
         max_target=t_max, norm_A=norm_A, rho=ctx.rho, cB=cB, reaching_time=t_r,
-        reaching_source=reach_source)
+        reaching_source=reach_source, reach=reach, reach_fraction=reach_fraction)
+
+
+def _reach_comment(des: Design) -> list[str]:
+    r = des.reach
+    if r is None:
+        return []
+    return [f"sampled reaching (smcone/reaching.py): one control period of law (7) moves s by "
+            f"dt (k0 + β + |c^T B| d_max + (k1 + σ)|x|); along the sliding path from x0 that "
+            f"is at most {r.ratio!r} x the width of D* where the state would cross it "
+            f"(<= {des.reach_fraction!r} asked; worst at |x| = {r.at_norm!r}: {r.step!r} vs "
+            f"{r.width!r}), so the region entry is seen on the grid"]
 
 
 def _band_origin(ctx: BoundContext, nu: float, m: float, cB: float, d: float) -> float:
@@ -621,10 +696,11 @@ def design_scenario(scen: Scenario, **kwargs) -> Design:
     """:func:`design` for a scenario's plant and control period (``dt``).
 
     The scenario may lack ``[surfaces]``, ``[gains]`` and ``[triggers]``. Keyword
-    arguments are those of :func:`design`.
+    arguments are those of :func:`design`; ``x0`` defaults to the scenario's.
     """
     from .build import make_plant
 
+    kwargs.setdefault("x0", np.asarray(scen["x0"], dtype=float))
     return design(make_plant(scen), dt=scen["dt"], **kwargs)
 
 
@@ -711,7 +787,7 @@ def scenario_toml(scen: Scenario, des: Design, *, name: str, command: str) -> st
             f"{des.band_bound_origin!r} s; the direction rule's is at most "
             f"{des.direction_bound_sup!r} s"]),
         "triggers.delta": (des.delta, [
-            des.band_rule + f" (ν/|A| would be {des.nu / des.norm_A!r})"]),
+            des.band_rule + f" (ν/|A| would be {des.nu / des.norm_A!r})"] + _reach_comment(des)),
     }
     lines = [
         f"# Designed by `smcone design` (smcone/design.py, docs/design.md) from "

@@ -258,25 +258,30 @@ def test_cli_design_errors_exit_2(tmp_path, capsys):
     assert not Path(out).exists()
 
 
-# -- the committed designed scenario --------------------------------------------------------
-DESIGNED = scenario.scenario_dir() / "quadrotor_designed.toml"
+# -- the committed designed scenarios --------------------------------------------------------
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNED_FILES = ["quadrotor_designed", "quadrotor_6dof_designed", "crazyflie_designed"]
 
 
-def test_quadrotor_designed_is_what_its_header_command_writes(tmp_path, monkeypatch, capsys):
-    text = DESIGNED.read_text()
+@pytest.mark.parametrize("name", DESIGNED_FILES)
+def test_designed_file_is_what_its_header_command_writes(name, tmp_path, monkeypatch, capsys):
+    text = (scenario.scenario_dir() / f"{name}.toml").read_text()
     cmd = next(line for line in text.splitlines() if line.startswith("#   smcone design "))
     argv = cmd[len("#   smcone "):].split()
-    assert argv[argv.index("--out") + 1] == "scenarios/quadrotor_designed.toml"
+    assert argv[argv.index("--out") + 1] == f"scenarios/{name}.toml"
     monkeypatch.chdir(tmp_path)
     (tmp_path / "scenarios").mkdir()
+    if argv[1].startswith("models/"):  # an input file of the repository, by relative path
+        (tmp_path / "models").mkdir()
+        (tmp_path / argv[1]).write_text((ROOT / argv[1]).read_text())
     assert main(argv) == 0
     capsys.readouterr()
-    assert (tmp_path / "scenarios" / "quadrotor_designed.toml").read_text() == text
+    assert (tmp_path / "scenarios" / f"{name}.toml").read_text() == text
 
 
-def _metrics(res, summary) -> dict[str, float]:
+def _metrics(res, summary, after: float = 5.0) -> dict[str, float]:
     t, x, u = res.t, res.x, res.u
-    late = t >= 5.0
+    late = t >= after
     return {"position": float(np.abs(x[late, 0]).max()),
             "pitch": float(np.abs(x[late, 2]).max()),
             "max_u": float(np.abs(u).max()),
@@ -309,8 +314,35 @@ def test_quadrotor_designed_meets_its_targets_on_mujoco_and_the_linear_twin():
         assert out["fixed"][key] == pytest.approx(out["mujoco"][key], rel=0.2), key
 
 
-# -- the Crazyflie 2.x-class plant (models/crazyflie.toml) ----------------------------------
-CRAZYFLIE = Path(__file__).resolve().parents[1] / "models" / "crazyflie.toml"
+@pytest.mark.slow
+def test_quadrotor_6dof_designed_meets_the_planar_targets():
+    # The free-flying vehicle (models/quadrotor.xml, altitude/roll/yaw held by their own
+    # loops) with the same designed pitch controller: the planar targets, on the 6-DOF
+    # MuJoCo run, and within 20 % of the linear twin.
+    sc = scenario.load("quadrotor_6dof_designed")
+    assert sc["simulator"] == "mujoco" and sc["mujoco.model"] == "quadrotor"
+    assert sc["t_final"] == 20.0 and sc["x0"] == [0.5, 0.0, 0.1, 0.0, 0.0]
+    out = {}
+    for sim in ("mujoco", "fixed"):
+        summary, res, _ = _run(scenario.override(sc, [f"simulator={sim}"]))
+        assert summary["status"] == "complete" and summary["bound_violations"] == 0, sim
+        out[sim] = m = _metrics(res, summary)
+        for key, limit in TARGETS.items():
+            assert m[key] <= limit, (sim, key, m)
+        assert m["in_D*"] >= 0.95, (sim, m)
+    # measured (6-DOF / linear): position 0.0101 / 0.0091 m, pitch 0.0089 / 0.0094 rad,
+    # max |u| 2.39 / 2.29, 206.8 / 207.3 updates/s, D* 0.999 / 0.999
+    for key in out["mujoco"]:
+        assert out["fixed"][key] == pytest.approx(out["mujoco"][key], rel=0.2), key
+
+
+# -- the Crazyflie 2.x-class preset (models/crazyflie.toml -> crazyflie_designed) -----------
+CRAZYFLIE = ROOT / "models" / "crazyflie.toml"
+# Its targets, the quadrotor's in kind (docs/design.md): after 2 s (two disturbance periods
+# in 4 s) |position| <= 0.02 m, |pitch| <= 0.02 rad; max |u| <= 0.4 (with d <= 0.044 every
+# rotor command stays inside [0, 1] of its maximum thrust around the hover 0.444); at most
+# 2000 updates/s (10 % of the 20 kHz rule checks); at least 0.95 of the time in D*.
+CF_TARGETS = {"position": 0.02, "pitch": 0.02, "max_u": 0.4, "updates_per_s": 2000.0}
 
 
 def test_crazyflie_plant_design_holds_every_hypothesis_and_keeps_its_sources():
@@ -318,13 +350,29 @@ def test_crazyflie_plant_design_holds_every_hypothesis_and_keeps_its_sources():
     plant = build.make_plant(sc)
     assert plant.A[3, 4] == pytest.approx(1194.98585, rel=1e-6)  # 2 K_m l / Iyy, rad/s^2
     assert plant.A[4, 4] == -200.0 and sc["plant.d_max"] == pytest.approx(0.1 / 2.25)
-    des = design_scenario(sc, poles=[-3, -4.5, -6, -7.5], band=0.03)
-    text = scenario_toml(sc, des, name="crazyflie_designed", command="c")
+    text = (scenario.scenario_dir() / "crazyflie_designed.toml").read_text()
     assert all(c.holds is not False for c in verify_toml(text))
     assert "Förster" in text and "cf2x.urdf" in text  # the input's cited sources carried over
     # At a 1 kHz loop the corrected bounds cannot reach dt: |A| = 1212 caps them at 0.5 ms.
     with pytest.raises(DesignError, match=r"guarantee at most 0.000496"):
         design(plant, dt=1e-3, poles=[-3, -4.5, -6, -7.5])
+
+
+@pytest.mark.slow
+def test_crazyflie_designed_meets_its_targets_on_mujoco_and_the_linear_twin():
+    sc = scenario.load("crazyflie_designed")
+    assert sc["simulator"] == "mujoco" and sc["plant.mass"] == 0.027
+    assert sc["dt"] == 5e-5 and sc["t_final"] == 4.0
+    out = {}
+    for sim in ("mujoco", "fixed"):
+        summary, res, _ = _run(scenario.override(sc, [f"simulator={sim}"]))
+        assert summary["status"] == "complete" and summary["bound_violations"] == 0, sim
+        out[sim] = m = _metrics(res, summary, after=2.0)
+        for key, limit in CF_TARGETS.items():
+            assert m[key] <= limit, (sim, key, m)
+        assert m["in_D*"] >= 0.95, (sim, m)
+    for key in out["mujoco"]:
+        assert out["fixed"][key] == pytest.approx(out["mujoco"][key], rel=0.2), key
 
 
 def test_quadrotor_designed_converges_from_other_states():

@@ -113,8 +113,9 @@ def test_bare_key_resolution():
 
 
 def test_unknown_scenario_lists_available():
+    # the sorted list (crazyflie_designed now comes before the examples)
     with pytest.raises(ScenarioError, match=r"scenario 'nope' does not exist; available: "
-                                            r"example1, example2"):
+                                            r"crazyflie_designed, example1, example2"):
         scenario.load("nope")
     with pytest.raises(ScenarioError, match=r"scenario file .*missing\.toml' does not exist"):
         scenario.load("/tmp/definitely/missing.toml")
@@ -144,8 +145,8 @@ def test_scenario_file_errors(tmp_path):
 def test_delta_auto_is_nu_over_the_spectral_norm(name):
     """``triggers.delta = "auto"`` is ``ν/‖A‖₂`` (docs/paper_notes.md §8), ``‖A‖₂`` the
     paper's induced norm ``sqrt(λmax(AᵀA))``, computed here from the eigenvalues. The
-    Frobenius norm differs by more than the tolerance on every bundled plant (0.6 % on
-    Example 3), so this check tells the two apart."""
+    Frobenius norm differs by far more than the tolerance on every bundled plant (0.6 % on
+    Example 3, 3.3e-5 on the Crazyflie), so this check tells the two apart."""
     for extra in ((), ("triggers.nu=0.5",)):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -157,4 +158,5 @@ def test_delta_auto_is_nu_over_the_spectral_norm(name):
         assert su.strategy.delta == pytest.approx(nu / spectral, rel=1e-12, abs=0.0)
         assert su.params.delta == su.strategy.delta
         frob = float(np.sqrt((A * A).sum()))
-        assert frob / spectral - 1 > 1e-4  # the tolerance above resolves the difference
+        # the tolerance above (1e-12) resolves the difference (3.3e-5 on the Crazyflie)
+        assert frob / spectral - 1 > 1e-6
