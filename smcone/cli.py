@@ -243,11 +243,29 @@ def cmd_study(args: argparse.Namespace) -> int:
               f"{', '.join(repr(s.name) for s in STUDIES.values() if s.doc_option)}",
               file=sys.stderr)
         return 2
+    scenario_args = (args.scenario, args.simulator, args.dask, args.resume or None)
+    if not entry.scenario_option and any(a is not None for a in scenario_args):
+        print(f"smcone: error: study {args.study!r} takes no SCENARIO, --simulator, --dask "
+              f"or --resume (only "
+              f"{', '.join(repr(s.name) for s in STUDIES.values() if s.scenario_option)})",
+              file=sys.stderr)
+        return 2
+    if entry.scenario_option and not args.scenario:
+        print(f"smcone: error: study {args.study!r} needs a SCENARIO (a bundled name or a "
+              f".toml path), e.g. smcone study {args.study} quadrotor_designed",
+              file=sys.stderr)
+        return 2
     study = load_study(args.study)
     out = Path(args.out) if args.out else study.DEFAULT_OUT
-    cmd = " ".join(["smcone", "study", args.study] + (["--quick"] if args.quick else [])
-                   + ["--seed", str(args.seed)])
+    head = ["smcone", "study", args.study] + ([args.scenario] if args.scenario else [])
+    for sim in args.simulator or ():
+        head += ["--simulator", sim]
+    cmd = " ".join(head + (["--quick"] if args.quick else [])
+                   + ([] if entry.scenario_option else ["--seed", str(args.seed)]))
     kwargs = {"doc": args.doc} if entry.doc_option else {}
+    if entry.scenario_option:
+        kwargs.update(scenario=args.scenario, simulators=args.simulator, dask=args.dask,
+                      resume=args.resume)
     try:
         res = study.run_study(out, quick=args.quick, workers=args.workers, seed=args.seed,
                               force=args.force, command=cmd, **kwargs)
@@ -379,6 +397,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--workers", type=int, help="processes (default: all cores; 1 runs in "
                                                  "this process)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo states")
+    sp.add_argument("scenario", nargs="?", help="the scenario a study runs on (studies "
+                    "that take one: " + ", ".join(s.name for s in STUDIES.values()
+                                                  if s.scenario_option) + ")")
+    sp.add_argument("--simulator", action="append", choices=list(SCENARIO_SIMULATORS),
+                    help="run on this simulator (repeatable; default: the linear model "
+                         "and, for the quadrotor plant, MuJoCo)")
+    sp.add_argument("--dask", metavar="ADDRESS",
+                    help="run on a Dask distributed scheduler (needs smcone[dask])")
+    sp.add_argument("--resume", action="store_true",
+                    help="finish an interrupted study from its journal (rows.jsonl)")
     sp.set_defaults(fn=cmd_study)
     return p
 

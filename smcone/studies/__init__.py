@@ -68,6 +68,10 @@ class StudyEntry:
     doc_option : bool
         The document *is* the study's report: ``smcone study NAME --doc FILE`` writes it
         (``run_study(..., doc=FILE)``).
+    scenario_option : bool
+        The study runs on a scenario given on the command line (``smcone study NAME
+        SCENARIO [--simulator ...] [--dask ADDRESS] [--resume]``, passed to ``run_study``
+        as ``scenario``, ``simulators``, ``dask``, ``resume``).
     """
 
     name: str
@@ -75,6 +79,7 @@ class StudyEntry:
     help: str
     doc: str = ""
     doc_option: bool = False
+    scenario_option: bool = False
 
     def load(self) -> ModuleType:
         """Import the study's module."""
@@ -89,6 +94,9 @@ STUDIES: dict[str, StudyEntry] = {s.name: s for s in (
     StudyEntry("readings", "readings",
                "the mode-switch readings per example, robustness, literal (34)",
                "docs/study_readings.md", doc_option=True),
+    StudyEntry("tradeoff", "tradeoff",
+               "updates/s vs RMS error per strategy (Pareto fronts) on one SCENARIO",
+               "docs/study_tradeoff.md", doc_option=True, scenario_option=True),
 )}
 
 
