@@ -88,7 +88,7 @@ def test_report_prose_follows_the_table():
                          figure="f.png", command="smcone study tradeoff s")
     assert "from 40 to 200 updates/s: **practical cone** (RMS ‖x‖ 0.3 → 0.05, 3 points)" in text
     assert "from 500 to 1000 updates/s: **periodic SMC**" in text
-    assert "practical cone holds 3 of its 5 points" in text
+    assert "practical cone holds 3 of the 5 points of that front" in text
     assert ("periodic SMC needs 2.5× to 12.5× the updates (median 6.25×: more updates for "
             "periodic SMC)") in text
     assert "periodic SMC 4 runs (1 diverged)" in text
@@ -100,7 +100,7 @@ def test_report_prose_follows_the_table():
                           figure="f.png", command="c")
     assert ("from 40 to 80 updates/s: **practical cone** (RMS ‖x‖ 0.3 → 0.1, 2 points); "
             "from 100 to 1000 updates/s: **periodic SMC**") in text2
-    assert "periodic SMC holds 3 of its 5 points" in text2
+    assert "periodic SMC holds 3 of the 5 points of that front" in text2
 
 
 # -- the grid ---------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from .. import jobs
 from ..outputs import prepare_dir
 from . import StudyResult
 from .tradeoff_figures import plot_fronts
-from .tradeoff_metrics import METRICS, fronts, task_cost, task_row
+from .tradeoff_metrics import METRICS, fronts, reach_ratio, task_cost, task_row
 from .tradeoff_plan import TradeoffConfig, base_of, plan_tradeoff, simulators_for
 from .tradeoff_report import headline as _headline
 from .tradeoff_report import render_report
@@ -154,6 +154,12 @@ def run_tradeoff(scenario: str, out: str | os.PathLike = DEFAULT_OUT, *,
         if bar is not None:
             bar.close()
     rows = [dict(done[t.key]) for t in tasks]
+    ratios: dict[tuple, float | None] = {}
+    for t, r in zip(tasks, rows, strict=True):
+        ident = (t.scenario, t.overrides)  # the same for every simulator
+        if ident not in ratios:
+            ratios[ident] = reach_ratio(t)
+        r["reach_ratio"] = ratios[ident]
     per_sim = fronts(rows)
     files = [journal, out / "study.json",
              jobs.write_text(out / "results.csv", _csv(rows)),

@@ -29,7 +29,7 @@ from .. import jobs
 from .tradeoff_plan import STRATEGY_ORDER, TradeoffTask
 
 __all__ = ["measure", "task_row", "task_cost", "pareto_front", "fronts", "overall_front",
-           "dominance_segments", "savings", "ERROR", "RATE", "METRICS"]
+           "dominance_segments", "savings", "reach_ratio", "ERROR", "RATE", "METRICS"]
 
 #: Row field used as the front's error, and as its update rate.
 ERROR = "rms_norm_late"
@@ -76,6 +76,30 @@ def measure(outcome: jobs.Outcome, transient: float) -> dict[str, Any]:
             "in_practical_cone": s.get("fraction_in_practical_cone"),
         }
     return row
+
+
+def reach_ratio(task: TradeoffTask) -> float | None:
+    """The sampled-reaching ratio of :mod:`smcone.reaching` for a practical-cone point.
+
+    A function of the scenario and overrides alone (computed in the main process, so the
+    journal need not hold it); None for the other strategies.
+    """
+    if task.strategy != "practical_cone":
+        return None
+    import warnings
+
+    from ..build import setup
+    from ..reaching import sampled_reaching
+    from ..scenario import load
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        su = setup(load(task.scenario, list(task.overrides)))
+    p, surf = su.params, su.surfaces
+    r = sampled_reaching(su.plant, surf.c, surf.c_hat, surf.c_check, k0=p.k0, k1=p.k1,
+                         sigma=p.sigma, beta=p.beta, delta=p.delta,
+                         dt=float(su.scenario["dt"]), x0=su.x0)
+    return _f(r.ratio)
 
 
 def task_row(task: TradeoffTask) -> dict[str, Any]:

@@ -63,6 +63,35 @@ def _statuses(rows: Sequence[Mapping[str, Any]], sim: str) -> str:
     return "; ".join(parts)
 
 
+def _failures_prose(rows: Sequence[Mapping[str, Any]], sim: str) -> str:
+    """The points that did not complete, and what the sampled-reaching ratio said."""
+    out = []
+    for strat in STRATEGY_ORDER:
+        rs = [r for r in rows if r["simulator"] == sim and r["strategy"] == strat]
+        bad = [r for r in rs if r.get("status") != "complete"]
+        if not bad:
+            continue
+        if len(bad) == len(rs):
+            out.append(f"{STRATEGY_LABEL[strat]}: none of its {len(rs)} points completes")
+        else:
+            out.append(f"{STRATEGY_LABEL[strat]}: " + ", ".join(
+                f"{r['point']} ({r.get('status')} at {_g(r.get('t_end'))} s)" for r in bad))
+    text = ("Points that did not complete — " + "; ".join(out) + ".") if out else ""
+    cone = [r for r in rows if r["simulator"] == sim and r["strategy"] == "practical_cone"
+            and isinstance(r.get("reach_ratio"), int | float)]
+    if cone:
+        over = [r for r in cone if r["reach_ratio"] > 1]
+        bad_over = sum(r.get("status") != "complete" for r in over)
+        bad_all = sum(r.get("status") != "complete" for r in cone)
+        ok_max = max((r["reach_ratio"] for r in cone if r.get("status") == "complete"),
+                     default=None)
+        text += (f" The sampled-reaching ratio of smcone/reaching.py (`smcone check`: holds "
+                 f"when <= 1) exceeds 1 at {len(over)} of the {len(cone)} practical-cone "
+                 f"points; {bad_over} of those and {bad_all - bad_over} of the others did "
+                 f"not complete (largest ratio of a complete run: {_g(ok_max)}).")
+    return text.strip()
+
+
 def _dominance_prose(front: Sequence[Mapping[str, Any]]) -> str:
     segs = dominance_segments(front)
     if not segs:
@@ -80,7 +109,9 @@ def _dominance_prose(front: Sequence[Mapping[str, Any]]) -> str:
         share[s["strategy"]] = share.get(s["strategy"], 0) + s["points"]
     owner = max(share, key=share.get)
     return ("The front of all strategies together, by update rate: " + "; ".join(out)
-            + f". {STRATEGY_LABEL[owner]} holds {share[owner]} of its {len(front)} points.")
+            + f". {STRATEGY_LABEL[owner]} holds {share[owner]} of the {len(front)} points "
+              f"of that front "
+              f"({', '.join(f'{STRATEGY_LABEL[k]} {v}' for k, v in share.items())}).")
 
 
 def _savings_prose(per: Mapping[str, Sequence[Mapping[str, Any]]], a: str, b: str) -> str:
@@ -157,6 +188,9 @@ def render_report(*, scenario: str, cfg: TradeoffConfig, rows: Sequence[Mapping[
         lines += [f"## {SIM_LABEL.get(sim, sim)}", "",
                   f"Runs: {_statuses(rows, sim)}.", "",
                   _dominance_prose(front), ""]
+        fail = _failures_prose(rows, sim)
+        if fail:
+            lines += [fail, ""]
         cmp_lines = [t for t in (
             _savings_prose(per, "practical_cone", "periodic"),
             _savings_prose(per, "practical_cone", "band"),
@@ -175,11 +209,21 @@ def render_report(*, scenario: str, cfg: TradeoffConfig, rows: Sequence[Mapping[
         cpu = [r["cpu_time"] for r in rows if isinstance(r.get("cpu_time"), int | float)]
         est = ""
         if cpu:
-            total = sum(cpu) * len(rows) / len(cpu)
+            # rows without a CPU time (an older session) count at their group's mean
+            groups: dict[tuple, list[float]] = {}
+            for r in rows:
+                if isinstance(r.get("cpu_time"), int | float):
+                    groups.setdefault((r["simulator"], r["strategy"]), []).append(
+                        r["cpu_time"])
+            mean = sum(cpu) / len(cpu)
+            total = sum(r["cpu_time"] if isinstance(r.get("cpu_time"), int | float) else
+                        (sum(g) / len(g) if (g := groups.get((r["simulator"],
+                                                              r["strategy"]))) else mean)
+                        for r in rows)
             est = (f" The runs' own CPU time sums to {sum(cpu):.0f} s over {len(cpu)} rows"
                    + ("" if len(cpu) == len(rows) else
-                      f" ({total:.0f} s scaled to all {len(rows)}")
-                   + ("" if len(cpu) == len(rows) else ")")
+                      f" ({total:.0f} s with the other {len(rows) - len(cpu)} at their "
+                      f"group's mean)")
                    + f": about {total / 2:.0f} s of wall time on 2 otherwise idle cores "
                      f"(plus start-up, figures and report).")
         lines += ["## Cost", "",
