@@ -165,3 +165,20 @@ def test_cli_needs_a_scenario_and_others_take_none(capsys):
     assert "needs a SCENARIO" in capsys.readouterr().err
     assert main(["study", "global-bound", "quadrotor_designed"]) == 2
     assert "takes no SCENARIO" in capsys.readouterr().err
+
+
+def test_committed_document_row_is_regenerated():
+    # docs/study_tradeoff.md is the default run's report: one of its front rows (linear
+    # model, the cone at half the designed ν) regenerated from the plan, verbatim.
+    from pathlib import Path
+
+    from smcone.studies.tradeoff_metrics import task_row
+    from smcone.studies.tradeoff_report import front_table
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "study_tradeoff.md").read_text()
+    tasks = plan_tradeoff("quadrotor_designed", TradeoffConfig.default(), ["fixed"])
+    task = next(t for t in tasks if t.point == "n=10 nu x0.5 K x1.2")
+    row = task_row(task)
+    assert row["status"] == "complete"
+    line = front_table({"practical_cone": [row]}).splitlines()[-1]
+    assert line in doc
