@@ -19,7 +19,7 @@ from smcone.studies.tradeoff_metrics import (
     pareto_front,
     savings,
 )
-from smcone.studies.tradeoff_plan import TradeoffConfig, base_of, plan_tradeoff
+from smcone.studies.tradeoff_plan import TradeoffConfig, base_of, fit_horizon, plan_tradeoff
 from smcone.studies.tradeoff_report import render_report
 
 
@@ -121,6 +121,20 @@ def test_grid_reproduces_the_designed_gains_at_k_1_2_and_covers_every_strategy()
     assert float(ov["gains.k1"]) == pytest.approx(base.k1, rel=1e-12)
     assert float(ov["gains.K"]) == pytest.approx(base.K, rel=1e-12)
     assert float(ov["triggers.delta"]) == base.delta
+
+
+def test_grid_fits_a_short_horizon():
+    # crazyflie_designed runs 4 s: quick's 8 s and the default's 5 s transient are cut
+    base = base_of("crazyflie_designed")
+    quick = fit_horizon(TradeoffConfig.quick(), base)
+    assert (quick.t_final, quick.transient) == (4.0, 2.0)
+    full = fit_horizon(TradeoffConfig.default(), base)
+    assert (full.t_final, full.transient) == (None, 2.0)
+    qd = base_of("quadrotor_designed")  # 20 s: both grids as documented
+    assert fit_horizon(TradeoffConfig.default(), qd) == TradeoffConfig.default()
+    assert fit_horizon(TradeoffConfig.quick(), qd) == TradeoffConfig.quick()
+    tasks = plan_tradeoff("crazyflie_designed", quick, ["fixed"], base=base)
+    assert all("t_final=4.0" in t.overrides and t.transient == 2.0 for t in tasks)
 
 
 # -- a small run end to end -------------------------------------------------------------------

@@ -36,7 +36,13 @@ from ..outputs import prepare_dir
 from . import StudyResult
 from .tradeoff_figures import plot_fronts
 from .tradeoff_metrics import METRICS, fronts, reach_ratio, task_cost, task_row
-from .tradeoff_plan import TradeoffConfig, base_of, plan_tradeoff, simulators_for
+from .tradeoff_plan import (
+    TradeoffConfig,
+    base_of,
+    fit_horizon,
+    plan_tradeoff,
+    simulators_for,
+)
 from .tradeoff_report import headline as _headline
 from .tradeoff_report import render_report
 
@@ -122,6 +128,7 @@ def run_tradeoff(scenario: str, out: str | os.PathLike = DEFAULT_OUT, *,
     cfg = cfg or (TradeoffConfig.quick() if quick else TradeoffConfig.default())
     out = Path(out)
     base = base_of(scenario, overrides)
+    cfg = fit_horizon(cfg, base)
     sims = simulators_for(base, simulators)
     tasks = plan_tradeoff(scenario, cfg, sims, base=base, overrides=overrides)
     manifest = {"study": "tradeoff", "scenario": str(scenario), "overrides": list(overrides),

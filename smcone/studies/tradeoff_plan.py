@@ -31,7 +31,7 @@ from typing import Any
 from ..jobs import Task
 
 __all__ = ["TradeoffConfig", "TradeoffTask", "Base", "base_of", "plan_tradeoff",
-           "STRATEGY_ORDER", "simulators_for"]
+           "STRATEGY_ORDER", "simulators_for", "fit_horizon"]
 
 #: Strategies in the order of tables and legends.
 STRATEGY_ORDER = ("practical_cone", "theorem1", "theorem3", "band", "periodic", "continuous")
@@ -161,6 +161,16 @@ def base_of(scenario: str, overrides: Sequence[str] = ()) -> Base:
                 k0=float(p.k0), k1=float(p.k1), K=float(p.K),
                 cBd=abs(cB) * float(su.plant.d_max), dt=float(sc["dt"]),
                 t_final=float(sc["t_final"]), kind=str(sc["plant.kind"]))
+
+
+def fit_horizon(cfg: TradeoffConfig, base: Base) -> TradeoffConfig:
+    """``cfg`` fitted to the scenario's horizon ``T``: a grid's ``t_final`` never exceeds
+    ``T`` (``--quick`` stays short) and the transient is at most half the horizon (so
+    every run has "late" samples; 5 s of a 4 s Crazyflie run would leave none)."""
+    horizon = base.t_final if cfg.t_final is None else min(cfg.t_final, base.t_final)
+    t_final = None if cfg.t_final is None else horizon
+    return dataclasses.replace(cfg, t_final=t_final, transient=min(cfg.transient,
+                                                                   0.5 * horizon))
 
 
 def simulators_for(base: Base, requested: Sequence[str] | None) -> tuple[str, ...]:

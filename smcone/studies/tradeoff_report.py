@@ -205,7 +205,9 @@ def render_report(*, scenario: str, cfg: TradeoffConfig, rows: Sequence[Mapping[
                                           "n_run": timing["n_run"],
                                           "workers": timing["workers"]}]
         each = "; ".join(f"{s['n_run']} runs in {s['elapsed_s']:.0f} s on {s['workers']} "
-                         f"worker(s)" for s in ses)
+                         f"worker(s)" for s in ses if s["n_run"] > 0) or "no run"
+        if any(s["n_run"] == 0 for s in ses):
+            each += " (then regenerated from the journal alone)"
         cpu = [r["cpu_time"] for r in rows if isinstance(r.get("cpu_time"), int | float)]
         est = ""
         if cpu:
