@@ -31,17 +31,80 @@ import math
 import numpy as np
 import scipy.linalg
 
+from . import kernels
 from .plant import LinearPlant
 from .surfaces import SlidingSurfaces
 
-__all__ = ["BoundContext", "BoundLimits", "condition_9", "ultimate_bound"]
+__all__ = ["BoundContext", "BoundLimits", "condition_9", "ultimate_bound", "direction_bound",
+           "size_bound", "error_norm_bound", "combine_bounds"]
 
 
+@kernels.helper
 def _ln1p_over(a: float, arg: float) -> float:
     """``ln(1 + arg) / a`` or NaN where the argument makes it undefined or non-positive."""
     if not math.isfinite(arg) or arg <= 0.0:
         return math.nan
     return math.log1p(arg) / a
+
+
+@kernels.helper
+def direction_bound(a: float, rho: float, g: float, sin_phi: float,
+                    norm_x: float) -> tuple[float, float]:
+    """(15a)/(27a) from ``||A||``, ``ρ``, ``γ``, ``sin(θ/2n)`` and ``|x_i|``: (corrected, paper)."""
+    den = rho * norm_x + g
+    corrected = _ln1p_over(a, a * sin_phi * norm_x / den)
+    paper = (_ln1p_over(a, sin_phi * a / rho - (g / rho) * a / den)
+             if rho > 0 else math.nan)
+    return corrected, paper
+
+
+@kernels.helper
+def size_bound(a: float, rho: float, nc: float, g: float, threshold: float,
+               norm_x: float) -> tuple[float, float]:
+    """(15b)/(27b) for ``|c^T A e| >= threshold``: (corrected, paper)."""
+    corrected = _ln1p_over(a, threshold / (nc * (rho * norm_x + g)))
+    paper = _ln1p_over(a, threshold / (nc * rho * norm_x + g))
+    return corrected, paper
+
+
+@kernels.helper
+def error_norm_bound(a: float, rho: float, g: float, threshold: float,
+                     norm_x: float) -> tuple[float, float]:
+    """Band baseline ``||e|| >= threshold``: (bound, NaN)."""
+    return _ln1p_over(a, a * threshold / (rho * norm_x + g)), math.nan
+
+
+@kernels.helper
+def combine_bounds(cs, ps, count: int, require_all: bool) -> tuple[float, float]:
+    """Bound of a combination from its rules' ``(corrected, paper)`` bounds ``cs``, ``ps``.
+
+    ``require_all`` (``AllOf``): the largest finite value (NaN if none); else (``AnyOf``)
+    the smallest, NaN as soon as one value is not finite. The first ``count`` entries.
+    """
+    if require_all:
+        bc = bp = math.nan
+        for i in range(count):
+            c, p = cs[i], ps[i]
+            if math.isfinite(c) and not c <= bc:  # the first largest (bc NaN: take c)
+                bc = c
+            if math.isfinite(p) and not p <= bp:
+                bp = p
+        return bc, bp
+    bc = bp = math.inf
+    ok_c = ok_p = True
+    for i in range(count):
+        c, p = cs[i], ps[i]
+        if ok_c:
+            if not math.isfinite(c):
+                ok_c = False
+            elif c < bc:
+                bc = c
+        if ok_p:
+            if not math.isfinite(p):
+                ok_p = False
+            elif p < bp:
+                bp = p
+    return (bc if ok_c else math.nan), (bp if ok_p else math.nan)
 
 
 def _ln1p_limit(a: float, arg: float) -> float:
@@ -120,29 +183,18 @@ class BoundContext:
     # as printed in the docstrings' formulas.
     def direction(self, norm_x: float, half_angle: float, K: float) -> tuple[float, float]:
         """(15a)/(27a): rule (5)/(22) with threshold angle ``half_angle = θ/2n``."""
-        a, rho = self.norm_A, self.rho
-        g = self.b_gain * abs(K) + self._d_term
-        sin_phi = math.sin(half_angle)
-        den = rho * norm_x + g
-        corrected = _ln1p_over(a, a * sin_phi * norm_x / den)
-        paper = (_ln1p_over(a, sin_phi * a / rho - (g / rho) * a / den)
-                 if rho > 0 else math.nan)
-        return corrected, paper
+        return direction_bound(self.norm_A, self.rho, self.b_gain * abs(K) + self._d_term,
+                               math.sin(half_angle), norm_x)
 
     def size(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
         """(15b)/(27b): a size rule ``|c^T A e| >= threshold``."""
-        a, rho, nc = self.norm_A, self.rho, self.norm_c
-        g = self.b_gain * abs(K) + self._d_term
-        corrected = _ln1p_over(a, threshold / (nc * (rho * norm_x + g)))
-        paper = _ln1p_over(a, threshold / (nc * rho * norm_x + g))
-        return corrected, paper
+        return size_bound(self.norm_A, self.rho, self.norm_c,
+                          self.b_gain * abs(K) + self._d_term, threshold, norm_x)
 
     def error_norm(self, norm_x: float, threshold: float, K: float) -> tuple[float, float]:
         """Band baseline ``||e|| >= threshold`` (no printed counterpart)."""
-        a, rho = self.norm_A, self.rho
-        g = self.b_gain * abs(K) + self._d_term
-        v = _ln1p_over(a, a * threshold / (rho * norm_x + g))
-        return v, math.nan
+        return error_norm_bound(self.norm_A, self.rho, self.b_gain * abs(K) + self._d_term,
+                                threshold, norm_x)
 
     # -- limits of the bounds as |x_i| -> 0 and -> inf ------------------------------------
     # The gain in force is affine in |x_i|: K(r) = g0 + g1 r (law (7): k0 + k1 r; law

@@ -124,6 +124,7 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"{summary['n_triggers']} triggers, min inter-event "
           f"{fmt_time(summary['inter_event_min'])}, final |x| = "
           f"{'non-finite' if final is None else f'{final:.4g}'}")
+    print(f"  path: {summary['compute_path']}")
     if summary.get("horizon_note"):
         print(f"  note: {summary['horizon_note']}")
     if summary["status"] != "complete":

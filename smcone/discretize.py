@@ -62,20 +62,27 @@ class StepMap:
         V = (self.dt * NODES[:, None]) ** np.arange(4)[None, :]
         self._Vinv_T = np.linalg.inv(V).T  # a = D @ Vinv^T
         self.block = int(block)
-        L = self.block
-        pows = np.empty((L + 1, n, n))
-        pows[0] = np.eye(n)
-        for j in range(1, L + 1):
-            pows[j] = self.Phi @ pows[j - 1]
-        self._pows = pows[1:].reshape(L * n, n)  # rows j*n..: Φ^{j+1}
-        # S_j = Σ_{m<j} Φ^m E_0 for j = 1..L
-        S = np.cumsum(pows[:L] @ self.E[0], axis=0)
-        self._S = S  # (L, n)
-        T = np.zeros((L * n, L * n))
-        for j in range(L):
-            for m in range(j + 1):
-                T[j * n:(j + 1) * n, m * n:(m + 1) * n] = pows[j - m]
-        self._T = T
+        self._blocks = None  # (Φ^j stack, S, T) of propagate, built on its first call
+
+    def _block_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Φ^{j+1} stacked (L n, n), S_j = Σ_{m<j} Φ^m E_0 (L, n), T (L n, L n))``.
+
+        Built on the first :meth:`propagate` (a compiled loop steps one point at a time
+        and never needs them).
+        """
+        if self._blocks is None:
+            n, L = self.n, self.block
+            pows = np.empty((L + 1, n, n))
+            pows[0] = np.eye(n)
+            for j in range(1, L + 1):
+                pows[j] = self.Phi @ pows[j - 1]
+            S = np.cumsum(pows[:L] @ self.E[0], axis=0)
+            T = np.zeros((L * n, L * n))
+            for j in range(L):
+                for m in range(j + 1):
+                    T[j * n:(j + 1) * n, m * n:(m + 1) * n] = pows[j - m]
+            self._blocks = (pows[1:].reshape(L * n, n), S, T)
+        return self._blocks
 
     def maps(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """``Φ(h)`` (n, n) and ``E_m(h)`` for m = 0..3, shape (4, n)."""
@@ -101,9 +108,10 @@ class StepMap:
         """
         L = W.shape[0]
         n = self.n
-        X = (self._pows[:L * n] @ x0).reshape(L, n)
-        X += self._S[:L] * u
-        X += (self._T[:L * n, :L * n] @ W.reshape(-1)).reshape(L, n)
+        pows, S, T = self._blocks or self._block_maps()
+        X = (pows[:L * n] @ x0).reshape(L, n)
+        X += S[:L] * u
+        X += (T[:L * n, :L * n] @ W.reshape(-1)).reshape(L, n)
         return X
 
     def partial(self, x: np.ndarray, u: float, coef: np.ndarray, offset: float,

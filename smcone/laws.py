@@ -16,7 +16,17 @@ import math
 
 import numpy as np
 
-__all__ = ["ControlLaw", "SwitchingGainLaw", "ConstantGainLaw"]
+from . import kernels
+
+__all__ = ["ControlLaw", "SwitchingGainLaw", "ConstantGainLaw", "law_value"]
+
+
+@kernels.helper
+def law_value(cAx: float, gain: float, s: float, cB: float) -> float:
+    """``u = -(cAx + K sign s) / cB`` from ``c^T A x``, the gain ``K``, ``s = c^T x`` and
+    ``c^T B``: the ZOH sliding mode law, (7) and (21) alike."""
+    sign = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+    return -(cAx + gain * sign) / cB
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,9 +68,7 @@ class ControlLaw:
 
         ``cAx = c^T A x``, ``norm_x = ||x||`` and ``s = c^T x``.
         """
-        s = float(s)
-        sign = (s > 0) - (s < 0)
-        return -(cAx + self.gain(norm_x) * sign) / self.cB
+        return law_value(cAx, self.gain(norm_x), float(s), self.cB)
 
     def values(self, cAx: np.ndarray, K: np.ndarray, s: np.ndarray, out: np.ndarray,
                cB=None) -> np.ndarray:

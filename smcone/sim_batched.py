@@ -224,7 +224,8 @@ class BatchResult:
             t=t, x=self.x[:K + 1, b], u=u, d=d, surfaces=s.surfaces, log=log,
             status=self.status_of(b), status_time=float(self.status_time[b]),
             simulator="batched", strategy=s.name, dt=self.dt, delta=s.delta,
-            state_names=self.plant.state_names, trigger_grid=self.dt)
+            state_names=self.plant.state_names, trigger_grid=self.dt,
+            extras={"compute_path": "pure"})  # not compiled yet (docs/fast.md)
 
 
 # -- input checks ------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import math
 import numpy as np
 import scipy.optimize
 
+from . import compiled, kernels
 from .discretize import StepMap
 from .disturbances import Disturbance
 from .plant import LinearPlant
@@ -30,7 +31,7 @@ from .strategy import Controller
 from .triggers import LATCHED, NEVER, bind_rule, decide, dwell_end
 
 __all__ = ["simulate", "simulate_fixed", "simulate_exact", "divergence_limit",
-           "record_row_bytes"]
+           "record_row_bytes", "compute_path"]
 
 _SNAP = 1e-11  # s: a located instant this close to a grid point is taken on the grid
 _SEQUENTIAL_BELOW = 12  # steps: expected inter-event length below which stepping is scalar
@@ -76,6 +77,19 @@ def divergence_limit(x0: np.ndarray, divergence_norm: float,
     return float(divergence_norm), f"{divergence_norm:.3g} (guards.divergence_norm)"
 
 
+def compute_path(controller: Controller):
+    """``(plan, path)``: the controller's :class:`~smcone.compiled.Plan` when the compiled
+    path runs it (else None), and the text ``extras["compute_path"]`` records: ``"fast
+    (numba X)"``, ``"pure"``, or ``"pure (generic: <why>)"`` where numba is on but the
+    controller cannot be encoded (a rule defined outside smcone, say)."""
+    if not kernels.ENABLED:
+        return None, "pure"
+    plan = compiled.encode(controller)
+    if plan is None:
+        return None, f"pure (generic: {compiled.why_not(controller)})"
+    return plan, kernels.path_name()
+
+
 class _LinearRun:
     """Shared bookkeeping of one linear run."""
 
@@ -98,6 +112,7 @@ class _LinearRun:
         self.stop_k = self.N
         self.block = block
         self.message = ""
+        self.extras: dict = {}
 
     def diverged_row(self, Xb: np.ndarray) -> int:
         """First row of ``Xb`` that is non-finite or beyond the divergence norm (-1: none)."""
@@ -120,6 +135,7 @@ class _LinearRun:
         s = self.ctrl.strategy
         self.U[k] = self.ctrl.u
         message = self.message
+        extras = {**self.extras, **(extras or {})}
         if self.status is not Status.COMPLETE and not message:
             message = stop_message(self.status, float(self.t[k]),
                                    norm=float(np.linalg.norm(self.X[k])),
@@ -169,7 +185,10 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
     run = _LinearRun(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
                      divergence_ratio)
     X, U, t, N = run.X, run.U, run.t, run.N
+    plan, run.extras["compute_path"] = compute_path(controller)
     u = controller.reset(0.0, x0)
+    if plan is not None:
+        return _fixed_compiled(run, controller, plan)
     Phi, E0, W, log, lim2 = run.map.Phi, run.map.E[0], run.W, controller.log, run.limit ** 2
     k, L = 0, 8
     while k < N:
@@ -225,6 +244,19 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
     return run.finish("fixed", N)
 
 
+def _fixed_compiled(run: _LinearRun, controller: Controller, plan) -> SimResult:
+    """:func:`simulate_fixed`'s loop as one compiled call (:func:`~smcone.compiled.fixed_loop`)."""
+    cap = min(controller.max_triggers + 1, run.N + 1) + 1
+    state, log = compiled.state_from(controller, plan, cap + len(controller.log))
+    k, code = compiled.fixed_loop(run.map.Phi, run.map.E[0], run.W, run.t, run.X, run.U,
+                                  run.N, run.limit ** 2, plan.arrays, state, log)
+    compiled.sync_controller(controller, plan, state, log)
+    run.status = compiled.STATUS_CODES[code]
+    if run.status in (Status.ZENO, Status.CAPPED):
+        run.message = controller.cap_reason()
+    return run.finish("fixed", int(k))
+
+
 def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Disturbance,
                    x0: np.ndarray, *, t_final: float, dt: float = 1e-3,
                    divergence_norm: float = 1e9, block: int = 128,
@@ -239,6 +271,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     run = _LinearRun(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
                      divergence_ratio)
     X, U, t, N, smap = run.X, run.U, run.t, run.N, run.map
+    run.extras["compute_path"] = "pure"
     u = controller.reset(0.0, x0)
     n_located = 0
 

@@ -391,6 +391,7 @@ class MujocoLoop:
             "integrator": mujoco.mjtIntegrator(int(self.model.opt.integrator)).name,
             "z_ref": self.z0, "altitude_gains": self.gains,
             "params": self.axis.params, "record_every": self.record_every,
+            "compute_path": "pure",  # the MuJoCo loop's glue is not compiled (docs/fast.md)
         }
         if self._tau is not None:
             extras["torque_disturbance"] = self._tau[:n].copy()

@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from . import kernels
 from .bounds import BoundContext
 from .laws import ConstantGainLaw, ControlLaw, SwitchingGainLaw
 from .plant import LinearPlant
@@ -47,9 +48,10 @@ from .triggers import (
 )
 
 __all__ = ["Mode", "Strategy", "StrategyParams", "Controller", "STRATEGIES", "build_strategy",
-           "ScanResult", "select_mode"]
+           "ScanResult", "select_mode", "in_region"]
 
 
+@kernels.helper
 def select_mode(current: int, forced: int, n_modes: int, latch: bool = False) -> int:
     """Index of the mode after a trigger, or -1 when the region of the sample decides.
 
@@ -76,6 +78,18 @@ def select_mode(current: int, forced: int, n_modes: int, latch: bool = False) ->
     if 0 <= forced < n_modes:
         return forced
     return -1
+
+
+@kernels.helper
+def in_region(select: int, s_hat: float, s_check: float, s: float, delta: float) -> bool:
+    """Region test of a sampled state from its projections (:meth:`Strategy.inside`).
+
+    ``select``: 1 ``cone`` (``ŝ š <= 0``), 2 ``practical_cone`` (that or ``|s| <= δ``).
+    """
+    inside = s_hat * s_check <= 0.0
+    if not inside and select == 2:
+        inside = abs(s) <= delta
+    return inside
 
 
 @dataclasses.dataclass(frozen=True)
@@ -487,9 +501,8 @@ class Controller:
         elif self._select == 0:
             mode = modes[0]
         else:  # Strategy.inside with s reused
-            inside = float(self._c_hat.dot(x)) * float(self._c_check.dot(x)) <= 0.0
-            if not inside and self._select == 2:
-                inside = abs(s) <= strategy.delta
+            inside = in_region(self._select, float(self._c_hat.dot(x)),
+                               float(self._c_check.dot(x)), s, strategy.delta)
             mode = modes[1] if inside else modes[0]
         if mode is not self.mode:
             self.latched = np.zeros(len(mode.trigger.all_rules), dtype=bool)

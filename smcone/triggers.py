@@ -61,7 +61,8 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
-from .bounds import BoundContext
+from . import kernels
+from .bounds import BoundContext, combine_bounds
 
 try:  # np.einsum minus its Python dispatch layer (~0.7 us a call); same kernel, same bits
     from numpy._core.multiarray import c_einsum as _einsum
@@ -465,7 +466,8 @@ NEVER = math.inf
 LATCHED = -math.inf
 
 
-def decide(first, n_main: int, require_all: bool, start=0):
+@kernels.helper
+def decide(first, n_main: int, require_all: bool, start=0, count: int = -1):
     """The trigger decision: whether, where and by which rule a trigger fires.
 
     Parameters
@@ -483,6 +485,9 @@ def decide(first, n_main: int, require_all: bool, start=0):
     start : float or int
         The first admissible position; positions before it (latched rules) count as
         ``start``.
+    count : int
+        Number of entries of ``first`` to read (-1: all; a compiled caller passes a
+        longer scratch array).
 
     Returns
     -------
@@ -513,7 +518,7 @@ def decide(first, n_main: int, require_all: bool, start=0):
         if v == NEVER:
             r = -1
     e, er = NEVER, -1
-    for i in range(n_main, len(first)):
+    for i in range(n_main, len(first) if count < 0 else count):
         if first[i] < e:
             e, er = first[i], i
     before = (r >= 0 and v < start) or (er >= 0 and e < start)
@@ -527,6 +532,7 @@ def decide(first, n_main: int, require_all: bool, start=0):
     return v, r, before
 
 
+@kernels.helper
 def dwell_threshold(t_i: float, min_dwell: float) -> float:
     """First instant (s) past the minimum dwell after the trigger at ``t_i`` (s) on a grid.
 
@@ -706,31 +712,12 @@ class Trigger:
         finite value (NaN if none); :class:`AnyOf` is NaN as soon as one rule's value is not
         finite.
         """
-        isfinite, nan = math.isfinite, math.nan
-        if self.require_all:
-            bc = bp = nan
-            for r in self.rules:
-                c, p = r.lower_bound(ctx, norm_x, K)
-                if isfinite(c) and not c <= bc:  # the first largest (bc NaN: take c)
-                    bc = c
-                if isfinite(p) and not p <= bp:
-                    bp = p
-            return bc, bp
-        bc = bp = math.inf
-        ok_c = ok_p = True
+        cs, ps = [], []
         for r in self.rules:
             c, p = r.lower_bound(ctx, norm_x, K)
-            if ok_c:
-                if not isfinite(c):
-                    ok_c = False
-                elif c < bc:
-                    bc = c
-            if ok_p:
-                if not isfinite(p):
-                    ok_p = False
-                elif p < bp:
-                    bp = p
-        return (bc if ok_c else nan), (bp if ok_p else nan)
+            cs.append(c)
+            ps.append(p)
+        return combine_bounds(cs, ps, len(cs), self.require_all)
 
     def batch_fire(self, call, rows: list, main, out):
         """Batched form of "the trigger fires" of :func:`decide`, emitted through ``call``.

@@ -16,6 +16,7 @@ import pickle
 import numpy as np
 import pytest
 
+from smcone import kernels
 from smcone.disturbances import Sinusoid
 from smcone.plant import LinearPlant
 from smcone.sim_linear import simulate_fixed
@@ -242,8 +243,11 @@ class TestStepAgainstSimulator:
     @pytest.mark.parametrize("min_dwell", [0.0, 2e-3])
     def test_replay_of_a_fixed_step_run(self, name, mode_switch, min_dwell):
         params = dataclasses.replace(PARAMS, mode_switch=mode_switch)
-        r = simulate_fixed(PLANT, controller(name, params, min_dwell=min_dwell), DIST, X0,
-                           t_final=2.0, dt=1e-3)
+        # the pure path: its block scans against step, bit for bit (the compiled loop
+        # agrees with it to 1e-12, tests/test_fast.py)
+        with kernels.pure_path():
+            r = simulate_fixed(PLANT, controller(name, params, min_dwell=min_dwell), DIST, X0,
+                               t_final=2.0, dt=1e-3)
         c = controller(name, params, min_dwell=min_dwell)
         u = [c.reset(0.0, r.x[0])]
         u += [c.step(float(t), x) for t, x in zip(r.t[1:], r.x[1:], strict=True)]

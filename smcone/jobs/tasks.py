@@ -115,7 +115,8 @@ def run_summary(su, result, messages: Sequence[str]) -> dict[str, Any]:
     -------
     dict
         :func:`smcone.metrics.summarize` with :func:`smcone.build.scenario_extras`,
-        ``warnings``, the horizon (:func:`smcone.build.horizon`), ``ended_early`` and, for
+        ``warnings``, the horizon (:func:`smcone.build.horizon`), ``ended_early``,
+        ``compute_path`` (:func:`smcone.sim_linear.compute_path`) and, for
         MuJoCo runs, ``model`` (file, sha256, source, template of the MJCF compiled).
     """
     import numpy as np
@@ -128,6 +129,8 @@ def run_summary(su, result, messages: Sequence[str]) -> dict[str, Any]:
     extra["warnings"] = list(dict.fromkeys(messages))  # unique, in order
     extra.update(horizon(sc))
     extra["ended_early"] = result.status.value != "complete"
+    # which path ran the simulation: "fast (numba X)", "pure" or "pure (generic: ...)"
+    extra["compute_path"] = result.extras.get("compute_path", "pure")
     if result.extras.get("model_xml") is not None:  # the MJCF the run compiled
         extra["model"] = {"file": "model.xml", "sha256": result.extras["model_sha256"],
                           "source": result.extras["model_source"],
