@@ -1,6 +1,11 @@
 """Benchmarks: prints one JSON object. Ratios are measured side by side in one run.
 
-    python benchmarks/bench.py [--repeat 3] [--mujoco-only]
+    python benchmarks/bench.py [--repeat 3] [--mujoco-only] [--both-paths] [--no-sweep]
+
+The rates are measured on the path the environment selects (the compiled one when numba
+is installed, the pure one under ``SMCONE_PURE=1``; key ``compute_path``), every compiled
+kernel warmed up first. ``--both-paths`` adds each linear and MuJoCo key measured on the
+pure path too (suffix ``_pure``), alternating with the other path.
 
 Keys
 ----
@@ -27,6 +32,13 @@ sweep_speedup_2_workers      smcone.sweep.run_sweep of 8 runs of example3 at its
                              --repeat (>= 3), the two measured alternately
 sweep_speedup_2_workers_t2   the same at t_final 2 s (runs of ~25 ms: the fixed cost of
                              two new processes, ~0.1 s here, dominates)
+mujoco_ratio_pure            mujoco_ratio on the pure path (SMCONE_PURE), same run
+fast_compile_seconds         compiling every kernel the benchmark runs, from an empty cache
+                             (a fresh process: first calls minus the same calls warm); never
+                             inside a rate
+fast_cache_load_seconds      the same first calls in a fresh process with the cache filled
+                             (what each new process pays with the extra installed)
+compute_path                 the path the rates were measured on
 """
 
 from __future__ import annotations
@@ -40,7 +52,7 @@ from pathlib import Path
 
 import mujoco
 
-from smcone import scenario
+from smcone import kernels, scenario
 from smcone.build import run
 
 
@@ -58,9 +70,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--mujoco-only", action="store_true",
                     help="only the planar and 6-DOF MuJoCo ratios, side by side")
+    ap.add_argument("--both-paths", action="store_true",
+                    help="also every linear and MuJoCo key on the pure path (suffix _pure)")
+    ap.add_argument("--no-sweep", action="store_true", help="skip the sweep speed-ups")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    out: dict[str, float] = {}
+    out: dict = {"compute_path": kernels.path_name()}
+    warm_up()
     if args.mujoco_only:
         for rep in range(2):
             out.update({f"{k}_{rep}": v for k, v in planar_ratio(args.repeat).items()})
@@ -74,6 +90,10 @@ def main() -> None:
         el = best(lambda sim=sim: run(ex3, simulator=sim), args.repeat)
         out[f"linear_{sim}_steps_per_s"] = n_steps / el
         out[f"linear_{sim}_seconds"] = el
+        if args.both_paths:
+            with kernels.pure_path():
+                el = best(lambda sim=sim: run(ex3, simulator=sim), args.repeat)
+            out[f"linear_{sim}_steps_per_s_pure"] = n_steps / el
 
     quad = scenario.load("quadrotor_mujoco")
     result_holder = {}
@@ -98,6 +118,9 @@ def main() -> None:
     out["mujoco_closed_loop_steps_per_s"] = n_phys / el
     out["mujoco_bare_steps_per_s"] = n_phys / el_bare
     out["mujoco_ratio"] = el_bare / el
+    with kernels.pure_path():
+        el_pure = best(lambda: run(quad), args.repeat)
+    out["mujoco_ratio_pure"] = el_bare / el_pure
     out.update(sixdof_ratio(args.repeat))
 
     from smcone.metrics import summarize
@@ -125,8 +148,59 @@ def main() -> None:
                 args.repeat)
     out["batched_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_b
     out["batched_seconds"] = el_b
-    out.update(sweep_speedup(args.repeat))
+    if args.both_paths:
+        with kernels.pure_path():
+            el_b = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
+                                                 t_final=t_b, dt=ex3["dt"], record=False),
+                        args.repeat)
+        out["batched_traj_steps_per_s_pure"] = n_traj * round(t_b / ex3["dt"]) / el_b
+    if not args.no_sweep:
+        out.update(sweep_speedup(args.repeat))
+    if kernels.AVAILABLE:
+        out.update(compile_cost())
     print(json.dumps(out, indent=2))
+
+
+#: short runs that call every compiled kernel once (the warm-up and the compile timing)
+WARM_CODE = """
+import time, warnings
+warnings.simplefilter("ignore")
+t0 = time.perf_counter()
+from smcone import kernels, scenario
+from smcone.build import run
+kernels.set_enabled(True)
+t_import = time.perf_counter() - t0
+def calls():
+    for sim in ("fixed", "exact"):
+        run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
+    run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
+t0 = time.perf_counter(); calls(); first = time.perf_counter() - t0
+t0 = time.perf_counter(); calls(); warm = time.perf_counter() - t0
+print(first - warm)
+"""
+
+
+def warm_up() -> None:
+    """Call every compiled kernel once (compiling or loading it), outside any timing."""
+    for sim in ("fixed", "exact"):
+        run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
+    run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
+
+
+def compile_cost() -> dict[str, float]:
+    """First calls of the compiled kernels in fresh processes: empty cache, then filled."""
+    import os
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, SMCONE_NUMBA_CACHE=cache)
+        env.pop("SMCONE_PURE", None)
+        cold = float(subprocess.run([sys.executable, "-c", WARM_CODE], env=env, check=True,
+                                    capture_output=True, text=True).stdout.split()[-1])
+        hot = float(subprocess.run([sys.executable, "-c", WARM_CODE], env=env, check=True,
+                                   capture_output=True, text=True).stdout.split()[-1])
+    return {"fast_compile_seconds": cold, "fast_cache_load_seconds": hot}
 
 
 def planar_ratio(repeat: int) -> dict[str, float]:
@@ -145,7 +219,9 @@ def planar_ratio(repeat: int) -> dict[str, float]:
 
     el = best(lambda: run(sc), repeat)
     el_bare = best(bare, repeat)
-    return {"mujoco_ratio": el_bare / el}
+    with kernels.pure_path():
+        el_pure = best(lambda: run(sc), repeat)
+    return {"mujoco_ratio": el_bare / el, "mujoco_ratio_pure": el_bare / el_pure}
 
 
 def sixdof_ratio(repeat: int) -> dict[str, float]:

@@ -6,7 +6,9 @@
 Each tree runs in its own subprocess (PYTHONPATH = the tree), alternating, after a short
 warm-up run of each case (imports and first calls are not timed); the CPU time of
 ``build.run`` is kept, best of REPEAT (default 3). Trigger counts and statuses are printed
-beside the times so that a changed result shows.
+beside the times so that a changed result shows. This tree runs twice: on the pure path
+(``SMCONE_PURE=1``) and on the path its environment selects (the compiled one where numba
+is installed); the base tree runs as it is.
 """
 
 import json
@@ -38,21 +40,25 @@ print(json.dumps(out))
 
 def main() -> None:
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    trees = {"base": os.path.abspath(sys.argv[1]), "this": here}
+    trees = {"base": (os.path.abspath(sys.argv[1]), {}), "pure": (here, {"SMCONE_PURE": "1"}),
+             "this": (here, {})}
     repeat = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     best: dict[str, dict] = {k: {} for k in trees}
     for _ in range(repeat):
-        for name, path in trees.items():
-            env = dict(os.environ, PYTHONPATH=path, MPLBACKEND="Agg")
+        for name, (path, extra) in trees.items():
+            env = dict(os.environ, PYTHONPATH=path, MPLBACKEND="Agg", **extra)
+            if not extra:
+                env.pop("SMCONE_PURE", None)
             proc = subprocess.run([sys.executable, "-c", CODE, json.dumps(CASES)], cwd=path,
                                   env=env, capture_output=True, text=True, check=True)
             for k, (t, n, st) in json.loads(proc.stdout.splitlines()[-1]).items():
                 if k not in best[name] or t < best[name][k][0]:
                     best[name][k] = (t, n, st)
     for k in best["this"]:
-        b, m = best["base"][k], best["this"][k]
-        print(f"{k:7s} base {b[0]:.3f} s ({b[1]} triggers, {b[2]})   this {m[0]:.3f} s "
-              f"({m[1]} triggers, {m[2]})   this/base {m[0] / b[0]:.2f}")
+        b, p, m = best["base"][k], best["pure"][k], best["this"][k]
+        print(f"{k:7s} base {b[0]:.3f} s ({b[1]} triggers, {b[2]})   pure {p[0]:.3f} s "
+              f"({p[1]} triggers)   this {m[0]:.3f} s ({m[1]} triggers, {m[2]})   "
+              f"pure/base {p[0] / b[0]:.2f}   this/base {m[0] / b[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from pathlib import Path
 __all__ = ["ENABLED", "AVAILABLE", "helper", "kernel", "path_name", "cache_dir",
            "compile_seconds", "pure_requested", "set_enabled", "pure_path"]
 
-_HELPERS: list[Callable] = []
+_HELPERS: list[tuple[Callable, dict]] = []
 _KERNELS: list[Kernel] = []
 _MODULES: set[str] = set()  # files of the modules that hold kernels or helpers
 
@@ -103,12 +103,19 @@ def _register_module(fn: Callable) -> None:
         _MODULES.add(f)
 
 
-def helper(fn: Callable) -> Callable:
-    """Mark ``fn`` as callable from compiled kernels; returns ``fn`` unchanged."""
-    _HELPERS.append(fn)
+def helper(fn: Callable | None = None, *, inline: bool = False):
+    """Mark ``fn`` as callable from compiled kernels; returns ``fn`` unchanged.
+
+    ``@helper(inline=True)``: numba inlines it into its callers (at the IR level), for the
+    per-step functions whose many array arguments cost more to pass than to use.
+    """
+    if fn is None:
+        return functools.partial(helper, inline=inline)
+    opts = {"inline": "always"} if inline else {}
+    _HELPERS.append((fn, opts))
     _register_module(fn)
     if _numba is not None:  # defined after numba was set up: register now
-        _numba.extending.register_jitable(fn)
+        _register_jitable(_numba, fn, opts)
     return fn
 
 
@@ -131,6 +138,13 @@ def cache_dir() -> Path:
     return base / "smcone" / f"numba-{h.hexdigest()[:16]}"
 
 
+def _register_jitable(numba, fn: Callable, opts: dict) -> None:
+    if opts:
+        numba.extending.register_jitable(**opts)(fn)
+    else:
+        numba.extending.register_jitable(fn)
+
+
 def _setup_numba():
     """Import numba (once), point its cache at :func:`cache_dir`, register the helpers."""
     global _numba
@@ -140,8 +154,8 @@ def _setup_numba():
         import numba
         import numba.extending
 
-        for fn in _HELPERS:
-            numba.extending.register_jitable(fn)
+        for fn, opts in _HELPERS:
+            _register_jitable(numba, fn, opts)
         _numba = numba
     return _numba
 

@@ -38,6 +38,10 @@ def installed(tmp_path_factory):
     for name in ("smcone", "models", "scenarios"):
         shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    # The pure path: numba keys its cache by the source path, so a fresh install would
+    # compile every kernel in its first run (~30-60 s on CI); the fast path is tested by
+    # tests/test_fast.py, and SMCONE_PURE reaching an installed console script is tested here.
+    env["SMCONE_PURE"] = "1"
     env["MPLBACKEND"] = "Agg"
     _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
           "--no-index", "-w", str(tmp / "dist"), str(src)], tmp, env, timeout=120)
@@ -84,6 +88,7 @@ def test_installed_smcone_lists_checks_and_runs(installed):
     assert "status complete" in out
     summary = json.loads((cwd / "r1" / "summary.json").read_text())
     assert summary["scenario"] == "example1" and summary["status"] == "complete"
+    assert summary["compute_path"] == "pure" and "path: pure" in out
     assert {"trajectory.npz", "scenario.json", "states.png", "run.rrd"} <= {
         p.name for p in (cwd / "r1").iterdir()}
 
