@@ -70,7 +70,8 @@ def assert_same(pure, fast, *, exact_instants=True):
 
 
 LINEAR = ["example1", "example2", "example3", "quadrotor_linear"]
-MUJOCO = ["quadrotor_mujoco", "quadrotor_6dof", "quadrotor_designed"]
+MUJOCO = ["quadrotor_mujoco", "quadrotor_6dof", "quadrotor_designed", "quadrotor_6dof_designed",
+          "crazyflie_designed"]
 
 
 def test_bundled_scenarios_are_all_covered():
