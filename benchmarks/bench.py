@@ -195,7 +195,8 @@ def compile_cost() -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, SMCONE_NUMBA_CACHE=cache)
-        env.pop("SMCONE_PURE", None)
+        for k in ("SMCONE_PURE", "NUMBA_CACHE_DIR"):  # this process set NUMBA_CACHE_DIR
+            env.pop(k, None)
         cold = float(subprocess.run([sys.executable, "-c", WARM_CODE], env=env, check=True,
                                     capture_output=True, text=True).stdout.split()[-1])
         hot = float(subprocess.run([sys.executable, "-c", WARM_CODE], env=env, check=True,
