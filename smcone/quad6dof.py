@@ -270,13 +270,21 @@ class Vehicle:
         return euler_zyx(d.qpos[self.qadr + 3:self.qadr + 7])
 
     def state(self, d: mujoco.MjData) -> np.ndarray:
-        """The paper's ``(x_h, ẋ_h, θ, ω_y, x5)``, shape (5,) (module notes)."""
-        q, v = d.qpos, d.qvel
-        _, th, psi = self.attitude(d)
-        c, s = math.cos(psi), math.sin(psi)
-        a, b = self.qadr, self.vadr
-        x5 = float(self.pitch_row @ d.act[list(self.actadr)]) - self.pitch_offset
-        return np.array([c * q[a] + s * q[a + 1], c * v[b] + s * v[b + 1], th, v[b + 4], x5])
+        """The paper's ``(x_h, ẋ_h, θ, ω_y, x5)``, shape (5,) (module notes; the hot loop's
+        :func:`body_state`)."""
+        return np.array(body_state(d.qpos.tolist(), d.qvel.tolist(), d.act.tolist(),
+                                   self.qadr, self.vadr, self.pitch_row.tolist(),
+                                   list(self.actadr), self.pitch_offset)[:5])
+
+    def loop_constants(self, gains: OtherAxesGains, *, z_ref: float, yaw0: float = 0.0,
+                       yaw_rate: float = 0.0) -> tuple[float, ...]:
+        """The numbers :func:`other_axes_ctrl` reads, as one flat tuple of floats (module
+        notes): ``(m, g, k_z, d_z, k_y, d_y, k_φ, d_φ, k_ψ, d_ψ, cos_min, I_xx, I_zz,
+        z_ref, ψ0, r_ref)``."""
+        p, g = self.params, gains
+        return tuple(float(v) for v in (
+            p.mass, p.g, g.kp_z, g.kd_z, g.kp_y, g.kd_y, g.kp_roll, g.kd_roll, g.kp_yaw,
+            g.kd_yaw, g.cos_min, self.inertia_roll, self.inertia_yaw, z_ref, yaw0, yaw_rate))
 
     def set_state(self, d: mujoco.MjData, x: np.ndarray, *, z: float = 1.0, y: float = 0.0,
                   roll: float = 0.0, yaw: float = 0.0) -> None:
@@ -300,31 +308,17 @@ class Vehicle:
     def other_axes(self, qpos: np.ndarray, qvel: np.ndarray, t: float, gains: OtherAxesGains,
                    *, z_ref: float, yaw0: float = 0.0, yaw_rate: float = 0.0) -> np.ndarray:
         """``ctrl`` of the altitude, lateral/roll and yaw loops (pitch input excluded),
-        shape (n_rotors,) (module notes)."""
-        a = self.qadr
-        w, qx, qy, qz = (float(e) for e in qpos[a + 3:a + 7])
-        roll, _, yaw = euler_zyx((w, qx, qy, qz))
+        shape (n_rotors,) (module notes; the hot loop's :func:`other_axes_ctrl`)."""
+        q, v = np.asarray(qpos, dtype=float).tolist(), np.asarray(qvel, dtype=float).tolist()
+        roll, _, yaw = euler_zyx(q[self.qadr + 3:self.qadr + 7])
+        qx, qy = q[self.qadr + 4], q[self.qadr + 5]
         rzz = 1.0 - 2.0 * (qx * qx + qy * qy)
-        return np.array(self._other_axes(qpos, qvel, t, gains, z_ref, yaw0, yaw_rate, roll,
-                                         yaw, rzz, self.mixer.tolist()))
-
-    def _other_axes(self, qpos, qvel, t: float, g: OtherAxesGains, z_ref: float, yaw0: float,
-                    yaw_rate: float, roll: float, yaw: float, rzz: float,
-                    mix: list) -> list[float]:
-        # Python floats: called once per control period in the hot loop.
-        a, b = self.qadr, self.vadr
-        c, s = math.cos(yaw), math.sin(yaw)
-        p = self.params
-        y_h = -s * qpos[a] + c * qpos[a + 1]
-        vy_h = -s * qvel[b] + c * qvel[b + 1]
-        T = p.mass * (p.g + g.kp_z * (z_ref - qpos[a + 2]) - g.kd_z * qvel[b + 2]) / max(
-            rzz, g.cos_min)
-        roll_ref = -(g.kp_y * (0.0 - y_h) - g.kd_y * vy_h) / p.g
-        tau_x = self.inertia_roll * (g.kp_roll * (roll_ref - roll) - g.kd_roll * qvel[b + 3])
-        e = (yaw0 + yaw_rate * t) - yaw
-        e = math.atan2(math.sin(e), math.cos(e))
-        tau_z = self.inertia_yaw * (g.kp_yaw * e + g.kd_yaw * (yaw_rate - qvel[b + 5]))
-        return [r[0] * T + r[1] * tau_x + r[3] * tau_z for r in mix]
+        out = [0.0] * len(self.rotors)
+        other_axes_ctrl(q, v, t, roll, yaw, math.cos(yaw), math.sin(yaw), rzz, self.qadr,
+                        self.vadr, self.loop_constants(gains, z_ref=z_ref, yaw0=yaw0,
+                                                       yaw_rate=yaw_rate),
+                        self.mixer.tolist(), out)
+        return np.array(out)
 
     def projections(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``P_in`` (nx, 5), ``P_out`` (5, nx), ``b_u`` (nu,): the paper's coordinates in
@@ -341,6 +335,86 @@ class Vehicle:
         b_u = np.zeros(m.nu)
         b_u[list(self.rotors)] = self.pitch_input
         return P_in, P_out, b_u
+
+
+# -- the per-control-period glue: plain functions over flat sequences of floats ----------
+# (lists in the pure-Python loop; every argument is a number, an index or a 1-D sequence,
+# so a compiler can take them as they are)
+
+def body_state(q, v, act, a: int, b: int, prow, actadr, poff: float
+               ) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """The paper's state and the attitude from ``qpos``, ``qvel``, ``act`` (module notes).
+
+    Parameters
+    ----------
+    q, v, act : sequence of float
+        ``qpos`` (nq,), ``qvel`` (nv,), ``act`` (na,).
+    a, b : int
+        ``qpos`` / ``qvel`` address of the free joint.
+    prow : sequence of float, (n_rotors,)
+        :attr:`Vehicle.pitch_row`.
+    actadr : sequence of int, (n_rotors,)
+        Activation address of each rotor.
+    poff : float
+        :attr:`Vehicle.pitch_offset`.
+
+    Returns
+    -------
+    tuple of float
+        ``(x1, x2, θ, ω_y, x5, roll, yaw, R_zz, cos ψ, sin ψ)``: the paper's five states,
+        then roll and yaw (rad, ZYX), the body z axis' vertical component and the heading's
+        cosine and sine.
+    """
+    w, qx, qy, qz = q[a + 3], q[a + 4], q[a + 5], q[a + 6]
+    sp = 2.0 * (w * qy - qx * qz)
+    th = math.asin(1.0 if sp > 1.0 else (-1.0 if sp < -1.0 else sp))
+    rzz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    roll = math.atan2(2.0 * (w * qx + qy * qz), rzz)
+    yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    c, s = math.cos(yaw), math.sin(yaw)
+    x5 = -poff
+    for r in range(len(prow)):
+        x5 += prow[r] * act[actadr[r]]
+    return (c * q[a] + s * q[a + 1], c * v[b] + s * v[b + 1], th, v[b + 4], x5, roll, yaw,
+            rzz, c, s)
+
+
+def other_axes_ctrl(q, v, t: float, roll: float, yaw: float, c: float, s: float, rzz: float,
+                    a: int, b: int, k, mix, out) -> None:
+    """Rotor commands of the altitude, lateral/roll and yaw loops (module notes).
+
+    Parameters
+    ----------
+    q, v : sequence of float
+        ``qpos`` (nq,), ``qvel`` (nv,).
+    t : float, s
+    roll, yaw : float, rad
+    c, s : float
+        ``cos ψ``, ``sin ψ``.
+    rzz : float
+        The body z axis' vertical component.
+    a, b : int
+        ``qpos`` / ``qvel`` address of the free joint.
+    k : sequence of float, (16,)
+        :meth:`Vehicle.loop_constants`.
+    mix : sequence of sequences of float, (n_rotors, 4)
+        :attr:`Vehicle.mixer` by rows.
+    out : mutable sequence of float, (n_rotors,)
+        Receives ``mixer · (T, τ_x, 0, τ_z)``.
+    """
+    (mass, g, kp_z, kd_z, kp_y, kd_y, kp_r, kd_r, kp_yaw, kd_yaw, cos_min, i_xx, i_zz,
+     z_ref, yaw0, yaw_rate) = k
+    y_h = -s * q[a] + c * q[a + 1]
+    vy_h = -s * v[b] + c * v[b + 1]
+    T = mass * (g + kp_z * (z_ref - q[a + 2]) - kd_z * v[b + 2]) / max(rzz, cos_min)
+    roll_ref = -(kp_y * (0.0 - y_h) - kd_y * vy_h) / g
+    tau_x = i_xx * (kp_r * (roll_ref - roll) - kd_r * v[b + 3])
+    e = (yaw0 + yaw_rate * t) - yaw
+    e = math.atan2(math.sin(e), math.cos(e))
+    tau_z = i_zz * (kp_yaw * e + kd_yaw * (yaw_rate - v[b + 5]))
+    for r in range(len(out)):
+        row = mix[r]
+        out[r] = row[0] * T + row[1] * tau_x + row[3] * tau_z
 
 
 @dataclasses.dataclass(frozen=True)
@@ -474,50 +548,56 @@ class Quad6DofLoop:
         self.status: Status | None = None
         self.status_time = math.nan
 
+    _CHUNK = 4096   # control periods per vectorised disturbance evaluation
+    _BLOCK = 1024   # recorded rows gathered as lists before one copy into the record
+
     def run(self) -> SimResult:
-        """Run to ``t_final`` or the stop; return the result."""
+        """Run to ``t_final`` or the stop; return the result.
+
+        Per control period: :func:`body_state`, the controller, :func:`other_axes_ctrl`,
+        then ``n_sub`` physics steps with the pitch input ``u + d`` at each step's
+        midpoint (one ``mj_step(nstep=n_sub)`` where ``d`` is constant over the period).
+        Everything in the loop is a Python float; only the rotors with a pitch input are
+        rewritten between physics steps (the others' command is the same all period).
+        """
         m, d, veh, ctrl, g = self.model, self.data, self.vehicle, self.controller, self.gains
         mujoco.mj_resetData(m, d)
         veh.set_state(d, self.x0, z=self.z0, y=self.y0, roll=self.roll0, yaw=self.yaw0)
         n, every, dt, h, n_sub = self.n_steps, self.record_every, self.control_dt, self.h, \
             self.n_sub
-        n_rec = n // every + 2
-        nr = len(veh.rotors)
-        T, X, U, Dd = np.empty(n_rec), np.empty((n_rec, 5)), np.empty(n_rec), np.empty(n_rec)
-        Q, V = np.empty((n_rec, m.nq)), np.empty((n_rec, m.nv))
-        ACT, CTRL, EUL = np.empty((n_rec, m.na)), np.empty((n_rec, nr)), np.empty((n_rec, 3))
-        SAT = np.zeros(n_rec, dtype=bool)
+        nr, nq, nv, na = len(veh.rotors), m.nq, m.nv, m.na
+        # one record row: t, x (5), u, d, roll, pitch, yaw, saturated, qpos, qvel, act, and
+        # the other loops' rotor commands (the pitch input is added after the loop)
+        c_q = 12
+        c_v, c_a, c_c = c_q + nq, c_q + nq + nv, c_q + nq + nv + na
+        REC = np.empty((n // every + 2, c_c + nr))
+        rows: list[list[float]] = []
+        i = 0
         qpos, qvel, act, uc = d.qpos, d.qvel, d.act, d.ctrl
         a, b = veh.qadr, veh.vadr
         rot, actadr = list(veh.rotors), list(veh.actadr)
         prow, pin, poff = veh.pitch_row.tolist(), veh.pitch_input.tolist(), veh.pitch_offset
-        mix, nr_range = veh.mixer.tolist(), range(nr)
-        other, z_ref, yaw0, yaw_rate = veh._other_axes, self.z0, self.yaw0, self.yaw_rate
+        pitch_rotors = [r for r in range(nr) if pin[r] != 0.0]
+        mix = veh.mixer.tolist()
+        kc = veh.loop_constants(g, z_ref=self.z0, yaw0=self.yaw0, yaw_rate=self.yaw_rate)
         lo, hi = veh.ctrl_low.tolist(), veh.ctrl_high.tolist()
         limited = bool(np.any(np.isfinite(veh.ctrl_low)) or np.any(np.isfinite(veh.ctrl_high)))
-        mj_step, floor = mujoco.mj_step, self.floor
-        asin, atan2, cos, sin = math.asin, math.atan2, math.cos, math.sin
+        mj_step, floor, isfinite = mujoco.mj_step, self.floor, math.isfinite
         lim2 = self.divergence_norm ** 2
         sub_mid = (np.arange(n_sub) + 0.5) * h
-        d_ctrl = np.asarray(self.disturbance(np.arange(n + 1) * dt), dtype=float)
-        chunk = 4096
+        d_ctrl = np.asarray(self.disturbance(np.arange(n + 1) * dt), dtype=float).tolist()
+        chunk, block = self._CHUNK, self._BLOCK
         n_sat = 0
-        i = 0
         x = np.empty(5)
+        base = [0.0] * nr
+        d_rows: list[list[float]] = []
+        d_const: list[bool] = []
         for k in range(n + 1):
             t = k * dt
-            ql, vl, al = qpos.tolist(), qvel.tolist(), act.tolist()  # Python floats
-            w, qx, qy, qz = ql[a + 3], ql[a + 4], ql[a + 5], ql[a + 6]
-            sp = 2.0 * (w * qy - qx * qz)  # euler_zyx, inlined
-            th = asin(1.0 if sp > 1.0 else (-1.0 if sp < -1.0 else sp))
-            rzz = 1.0 - 2.0 * (qx * qx + qy * qy)
-            roll = atan2(2.0 * (w * qx + qy * qz), rzz)
-            yaw = atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            c, s = cos(yaw), sin(yaw)
-            x1, x2, x4 = c * ql[a] + s * ql[a + 1], c * vl[b] + s * vl[b + 1], vl[b + 4]
-            x5 = -poff
-            for r_ in nr_range:
-                x5 += prow[r_] * al[actadr[r_]]
+            ql = qpos.tolist()
+            vl = qvel.tolist()
+            x1, x2, th, x4, x5, roll, yaw, rzz, c, s = body_state(
+                ql, vl, act.tolist(), a, b, prow, actadr, poff)
             x[0], x[1], x[2], x[3], x[4] = x1, x2, th, x4, x5
             status = None
             if not x1 * x1 + x2 * x2 + th * th + x4 * x4 + x5 * x5 <= lim2:
@@ -528,52 +608,70 @@ class Quad6DofLoop:
                 status, u = Status.CRASHED, ctrl.u
             else:
                 u = ctrl.reset(t, x) if k == 0 else ctrl.step(t, x)
-                if not math.isfinite(u):
+                if not isfinite(u):
                     status = Status.NAN_CONTROL
                 elif ctrl.capped:
                     status = Status.ZENO
                 elif k == n:
                     status = Status.COMPLETE
-            base = other(ql, vl, t, g, z_ref, yaw0, yaw_rate, roll, yaw, rzz, mix)
-            v = u + d_ctrl[k]
-            cmd = [base[r_] + pin[r_] * v for r_ in nr_range]
-            sat = limited and any(cm < lo[r_] or cm > hi[r_] for r_, cm in enumerate(cmd))
+            other_axes_ctrl(ql, vl, t, roll, yaw, c, s, rzz, a, b, kc, mix, base)
+            dk = d_ctrl[k]
+            sat = False
+            if limited:  # the command of this period, with d(t_k)
+                v = u + dk
+                for r in range(nr):
+                    cm = base[r] + pin[r] * v
+                    if cm < lo[r] or cm > hi[r]:
+                        sat = True
             if k % every == 0 or status is not None:
-                T[i], X[i], U[i], Dd[i] = t, x, u, d_ctrl[k]
-                Q[i], V[i], ACT[i], CTRL[i] = qpos, qvel, act, cmd
-                EUL[i] = (roll, th, yaw)
-                SAT[i] = sat
-                i += 1
+                rows.append([t, x1, x2, th, x4, x5, u, dk, roll, th, yaw, 1.0 if sat else 0.0]
+                            + ql + vl + act.tolist() + base)
+                if len(rows) == block:
+                    REC[i:i + block] = rows
+                    i += block
+                    rows.clear()
             if status is not None:
                 self.status, self.status_time = status, t
                 break
             n_sat += sat
-            if k % chunk == 0:
+            kk = k % chunk
+            if kk == 0:
                 ks = np.arange(k, min(k + chunk, n))
                 ds = np.asarray(self.disturbance(ks[:, None] * dt + sub_mid[None, :]),
                                 dtype=float)
                 d_const = np.all(ds == ds[:, :1], axis=1).tolist()
                 d_rows = ds.tolist()
-            row = d_rows[k % chunk]
-            if d_const[k % chunk]:
-                v = u + row[0]
-                for r_ in nr_range:
-                    uc[rot[r_]] = base[r_] + pin[r_] * v
+            row = d_rows[kk]
+            v = u + row[0]
+            for r in range(nr):
+                uc[rot[r]] = base[r] + pin[r] * v
+            if d_const[kk]:
                 mj_step(m, d, nstep=n_sub)
             else:
-                for j in range(n_sub):
+                mj_step(m, d)
+                pb = [(rot[r], base[r], pin[r]) for r in pitch_rotors]
+                for j in range(1, n_sub):
                     v = u + row[j]
-                    for r_ in nr_range:
-                        uc[rot[r_]] = base[r_] + pin[r_] * v
+                    for ai, bs, pn in pb:
+                        uc[ai] = bs + pn * v
                     mj_step(m, d)
+        if rows:
+            REC[i:i + len(rows)] = rows
+            i += len(rows)
+        REC = REC[:i]
+        T, X, U, Dd = REC[:, 0], REC[:, 1:6], REC[:, 6], REC[:, 7]
+        EUL, SAT = REC[:, 8:11], REC[:, 11] > 0.5
+        Q, V, ACT = REC[:, c_q:c_v], REC[:, c_v:c_a], REC[:, c_a:c_c]
+        # the commanded ctrl base + pin (u + d(t_k)): the same float operations as in the loop
+        CTRL = REC[:, c_c:] + veh.pitch_input[None, :] * (U + Dd)[:, None]
         p = veh.params
         extras = {
-            "qpos": Q[:i].copy(), "qvel": V[:i].copy(), "act": ACT[:i].copy(),
-            "ctrl": CTRL[:i].copy(), "roll": EUL[:i, 0].copy(), "pitch": EUL[:i, 1].copy(),
-            "yaw": EUL[:i, 2].copy(), "z": Q[:i, a + 2].copy(),
-            "y": (-np.sin(EUL[:i, 2]) * Q[:i, a] + np.cos(EUL[:i, 2]) * Q[:i, a + 1]),
-            "rotor_thrust": ACT[:i][:, actadr] * p.K_m,
-            "saturated": SAT[:i].copy(), "saturated_periods": int(n_sat),
+            "qpos": Q.copy(), "qvel": V.copy(), "act": ACT.copy(),
+            "ctrl": CTRL, "roll": EUL[:, 0].copy(), "pitch": EUL[:, 1].copy(),
+            "yaw": EUL[:, 2].copy(), "z": Q[:, a + 2].copy(),
+            "y": (-np.sin(EUL[:, 2]) * Q[:, a] + np.cos(EUL[:, 2]) * Q[:, a + 1]),
+            "rotor_thrust": ACT[:, actadr] * p.K_m,
+            "saturated": SAT, "saturated_periods": int(n_sat),
             "model_path": self.model_path, "timestep": h, "n_sub": n_sub,
             "integrator": mujoco.mjtIntegrator(int(m.opt.integrator)).name,
             "z_ref": self.z0, "yaw_rate": self.yaw_rate, "other_axes_gains": g,
@@ -581,7 +679,7 @@ class Quad6DofLoop:
             "vehicle": "6dof",
         }
         return SimResult.from_run(
-            t=T[:i].copy(), x=X[:i].copy(), u=U[:i].copy(), d=Dd[:i].copy(),
+            t=T.copy(), x=X.copy(), u=U.copy(), d=Dd.copy(),
             surfaces=ctrl.strategy.surfaces, log=ctrl.log, status=self.status,
             status_time=self.status_time, simulator="mujoco", strategy=ctrl.strategy.name,
             dt=dt * every, delta=ctrl.strategy.delta, state_names=STATE_NAMES, extras=extras)

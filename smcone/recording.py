@@ -20,10 +20,14 @@ Entities (see ``docs/recording.md``)::
     /inter_event/bound        result.trigger_bound at t_i (finite ones)
     /inter_event/bound_paper  result.trigger_bound_paper at t_i (finite ones)
     /events                   TextLog per trigger: rule, mode, inter-event times
+    /attitude/roll, yaw       roll and yaw, rad (free-flying vehicle only)
+    /position/y, z            offset across the heading and altitude, m (free-flying only)
+    /thrust/<rotor>           each rotor's thrust K_m act, N (free-flying vehicle only)
     /world/quadrotor          Transform3D per (decimated) step        (MuJoCo only)
     /world/follow             its translation only: the 3D view's frame (MuJoCo only)
     /world/quadrotor/thrust   Arrows3D, one per rotor site, length ∝ thrust (MuJoCo only)
-    /world/quadrotor/geoms/*  static geometry from the MJCF model     (MuJoCo only)
+    /world/quadrotor/geoms/*  static geometry of the model the run compiled (MuJoCo only:
+                              ``extras["model_xml"]``, else the file ``model_path``)
     /world/scene/*            static world-body geoms                 (MuJoCo only)
     /world/trajectory         static LineStrips3D of the body origin  (MuJoCo only)
     /info/result, /info/scenario, /info/summary   static TextDocument (markdown)
@@ -98,12 +102,14 @@ WORLD_RATE_HZ = 100.0
 _THRUST_ARROW_M = 0.4
 """Length of the thrust arrow at the run's largest |thrust|, m."""
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Version of the recording's layout (entity paths, their meaning, the blueprint).
 
 Written into the recording's properties (:data:`SCHEMA_PROPERTY`) and bumped whenever an
 entity is added, renamed or changes meaning. 1: the first layout; 2: min/max aggregation,
-the ``/triggers/*`` lanes, ``/input/u_max``/``u_min``, ``/world/follow``, thrust arrows."""
+the ``/triggers/*`` lanes, ``/input/u_max``/``u_min``, ``/world/follow``, thrust arrows;
+3: the free-flying vehicle's ``/attitude``, ``/position`` and ``/thrust`` series, and the 3D
+body drawn from the model the run compiled."""
 
 SCHEMA_PROPERTY = "smcone"
 """Name of the recording property holding ``schema_version``, the smcone and rerun-sdk
@@ -251,6 +257,43 @@ def _trigger_indices(result: SimResult) -> np.ndarray:
     return np.clip(idx, 0, len(t) - 1)
 
 
+#: The free-flying vehicle's series: (entity, extras key, name, unit).
+_VEHICLE_SERIES = (("/attitude/roll", "roll", "roll φ", "rad"),
+                   ("/attitude/yaw", "yaw", "yaw ψ", "rad"),
+                   ("/position/y", "y", "y (across the heading)", "m"),
+                   ("/position/z", "z", "z (altitude)", "m"))
+
+
+def _vehicle_series(result: SimResult) -> tuple[list[tuple[str, str, np.ndarray]],
+                                                list[tuple[str, str, np.ndarray]]]:
+    """The other axes' series and the rotor thrusts a result carries.
+
+    Returns
+    -------
+    series : list of (entity, name, values (N,))
+        Roll, yaw, ``y``, ``z`` where ``result.extras`` has them with one value per sample.
+    thrusts : list of (entity, name, values (N,))
+        ``/thrust/<rotor>`` from ``extras["rotor_thrust"]`` (N, n_rotors), N, named by
+        ``extras["rotor_names"]``.
+    """
+    n, ex = len(result.t), result.extras
+    series = []
+    for entity, key, name, unit in _VEHICLE_SERIES:
+        v = ex.get(key)
+        if v is not None and np.shape(v) == (n,):
+            series.append((entity, f"{name} [{unit}]", np.asarray(v, dtype=float)))
+    thrusts = []
+    f = ex.get("rotor_thrust")
+    if f is not None and np.ndim(f) == 2 and np.shape(f)[0] == n:
+        f = np.asarray(f, dtype=float)
+        names = list(ex.get("rotor_names") or [])
+        if len(names) != f.shape[1]:
+            names = [f"rotor{i}" for i in range(f.shape[1])]
+        for i, nm in enumerate(names):
+            thrusts.append((f"/thrust/{_slug(str(nm))}", f"{nm} [N]", f[:, i]))
+    return series, thrusts
+
+
 # ------------------------------------------------------------------------- blueprint
 
 
@@ -376,11 +419,22 @@ def build_blueprint(result: SimResult, *, world: bool | None = None) -> rrb.Blue
     x = np.asarray(result.x, dtype=float).reshape(len(result.t), -1)
     states = rrb.Vertical(*[_series_view(f"/states/{_slug(n)}", n, [x[:, j]], 0)
                             for j, n in enumerate(result.state_names)])
-    return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2, 1] if world else [2, 1]),
-                       middle, states, column_shares=[2, 3, 2]),
-        collapse_panels=True,
-    )
+    columns = [rrb.Vertical(*left, row_shares=[3, 2, 1] if world else [2, 1]), middle, states]
+    shares = [2, 3, 2]
+    series, thrusts = _vehicle_series(result)
+    if series or thrusts:  # the free-flying vehicle: its other axes and rotors
+        panels = []
+        for origin, title in (("/attitude", "Roll and yaw [rad]"),
+                              ("/position", "Lateral y and altitude z [m]")):
+            mine = [v for e, _, v in series if e.startswith(origin + "/")]
+            if mine:
+                panels.append(_series_view(origin, title, mine, len(mine)))
+        if thrusts:
+            panels.append(_series_view("/thrust", "Rotor thrusts [N]", [v for *_, v in thrusts],
+                                       len(thrusts)))
+        columns.append(rrb.Vertical(*panels))
+        shares.append(2)
+    return rrb.Blueprint(rrb.Horizontal(*columns, column_shares=shares), collapse_panels=True)
 
 
 # ---------------------------------------------------------------------------- logging
@@ -455,6 +509,12 @@ def _log_series(rec: rr.RecordingStream, result: SimResult, t_ns: np.ndarray,
     _send_scalars(rec, "/cone/in_D", t_ns, result.in_cone.astype(float), chunk_rows)
     _line_style(rec, "/cone/in_D_star", _C_IN_D_STAR, "x ∈ D*", step=True)
     _send_scalars(rec, "/cone/in_D_star", t_ns, result.in_practical_cone.astype(float), chunk_rows)
+
+    series, thrusts = _vehicle_series(result)
+    for j, (entity, name, values) in enumerate(series + thrusts):
+        _line_style(rec, entity, _STATE_COLORS[j % len(_STATE_COLORS)] if j < len(series)
+                    else _RULE_COLORS[(j - len(series)) % len(_RULE_COLORS)], name)
+        _send_scalars(rec, entity, t_ns, values, chunk_rows)
 
 
 def _log_triggers(rec: rr.RecordingStream, result: SimResult, chunk_rows: int) -> None:
@@ -579,13 +639,38 @@ def _geom_archetype(gtype: int, size: np.ndarray, pos: np.ndarray, quat_wxyz: np
     return None
 
 
-def _log_world(rec: rr.RecordingStream, result: SimResult, model_path: str,
+def _world_model(model_xml: str | None, model_path: str | None, notes: list[str]) -> Any:
+    """The model to draw: the XML the run compiled, else the file ``model_path``.
+
+    Raises
+    ------
+    ValueError, OSError
+        Neither compiles (no XML and no path, or both fail).
+    """
+    import mujoco
+
+    if model_xml:
+        try:
+            m = mujoco.MjModel.from_xml_string(model_xml)
+            notes.append("3D: drawn from the model the run compiled (model.xml)")
+            return m
+        except ValueError as exc:  # e.g. assets (meshes) found only next to the source file
+            if not model_path:
+                raise
+            notes.append(f"3D: the run's model XML does not compile on its own ({exc}); "
+                         f"drawn from {model_path}")
+    if not model_path:
+        raise ValueError("no model to draw (neither extras['model_xml'] nor a model_path)")
+    return mujoco.MjModel.from_xml_path(str(model_path))
+
+
+def _log_world(rec: rr.RecordingStream, result: SimResult, model: Any,
                world_rate_hz: float | None, chunk_rows: int, notes: list[str]) -> None:
     import mujoco
 
     qpos = np.asarray(result.extras["qpos"], dtype=float)
     n = len(result.t)
-    m = mujoco.MjModel.from_xml_path(str(model_path))
+    m = model
     if qpos.ndim != 2 or qpos.shape != (n, m.nq):
         raise ValueError(f"extras['qpos'] must have shape ({n}, {m.nq}) to match t and the model, "
                          f"got {qpos.shape}")
@@ -758,6 +843,7 @@ def log_result(rec: rr.RecordingStream, result: SimResult, *,
                scenario: Mapping[str, Any] | None = None,
                summary: Mapping[str, Any] | None = None,
                model_path: str | os.PathLike[str] | None = None,
+               model_xml: str | None = None,
                world_rate_hz: float | None = WORLD_RATE_HZ,
                chunk_rows: int = CHUNK_ROWS) -> None:
     """Log one run into an open recording stream, in columns.
@@ -770,8 +856,14 @@ def log_result(rec: rr.RecordingStream, result: SimResult, *,
     scenario, summary : mapping, optional
         Logged as static JSON under ``/info/scenario`` and ``/info/summary``.
     model_path : path, optional
-        MJCF model for the 3D view; default ``result.extras["model_path"]``. Used only
-        when ``result.simulator == "mujoco"`` and ``result.extras`` has ``"qpos"``.
+        MJCF file for the 3D view; default ``result.extras["model_path"]``. Used only
+        when ``result.simulator == "mujoco"`` and ``result.extras`` has ``"qpos"``, and
+        only where there is no ``model_xml``.
+    model_xml : str, optional
+        The MJCF the run compiled (default ``result.extras["model_xml"]``, written by
+        :func:`smcone.build.run`); drawn in preference to ``model_path``, so a run with
+        ``--set l=...`` is drawn with its own arms. If it does not compile on its own
+        (assets next to the source file), ``model_path`` is drawn and the notes say so.
     world_rate_hz : float or None, Hz
         Rate of the 3D pose; ``None`` or 0 logs every sample.
     chunk_rows : int
@@ -799,11 +891,13 @@ def log_result(rec: rr.RecordingStream, result: SimResult, *,
 
     if result.simulator == "mujoco" and "qpos" in result.extras:
         mp = model_path if model_path is not None else result.extras.get("model_path")
-        if not mp:
+        xml = model_xml if model_xml is not None else result.extras.get("model_xml")
+        if not mp and not xml:
             notes.append("3D: no model_path; the quadrotor is not drawn")
         else:
             try:
-                _log_world(rec, result, os.fspath(mp), world_rate_hz, chunk_rows, notes)
+                model = _world_model(xml, os.fspath(mp) if mp else None, notes)
+                _log_world(rec, result, model, world_rate_hz, chunk_rows, notes)
             except (ValueError, OSError) as exc:
                 warnings.warn(f"recording: 3D view skipped: {exc}", RuntimeWarning, stacklevel=2)
                 notes.append(f"3D view skipped: {exc}")

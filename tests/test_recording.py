@@ -536,7 +536,7 @@ class TestViewerLayout:
     def test_schema_version_property(self, linear_rrd):
         tab = read_rrd(linear_rrd[1])[f"/__properties/{recording.SCHEMA_PROPERTY}"]
         row = {k: tab.column(k).to_pylist()[0] for k in tab.column_names}
-        assert row["schema_version"] == [recording.SCHEMA_VERSION] == [2]
+        assert row["schema_version"] == [recording.SCHEMA_VERSION] == [3]
         assert row["rerun_sdk_version"] == [rr.__version__]
         assert "smcone_version" in row
 
@@ -670,3 +670,65 @@ class TestViewerLayout:
     def test_no_thrust_arrows_without_activations(self, mujoco_rrd):
         data = read_rrd(mujoco_rrd[1])
         assert "/world/quadrotor/thrust" not in data  # the test model has no actuators
+
+
+class TestFreeFlyingVehicle:
+    """The 6-DOF recording (issue 12): the other axes and rotors as series, and the body
+    drawn from the model the run compiled, not from the template file."""
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def sixdof(cls, tmp_path_factory):
+        from smcone import build, scenario
+
+        sc = scenario.load("quadrotor_6dof", ["t_final=0.3", "plant.l=0.45",
+                                              "mujoco.yaw_rate=1", "mujoco.roll0=0.1",
+                                              "mujoco.y0=0.2"])
+        res, _ = build.run(sc)
+        out = recording.write_recording(res, tmp_path_factory.mktemp("six"), scenario={"n": 1})
+        return res, read_rrd(out)
+
+    def test_roll_yaw_y_z_and_rotor_thrusts_are_series(self, sixdof):
+        res, data = sixdof
+        t_ns = recording.to_ns(res.t).astype(np.int64)
+        for entity, key in (("/attitude/roll", "roll"), ("/attitude/yaw", "yaw"),
+                            ("/position/y", "y"), ("/position/z", "z")):
+            tab = _timed(data[entity])
+            np.testing.assert_array_equal(_ns(tab), t_ns)
+            np.testing.assert_array_equal(_scalars(tab), res.extras[key])
+        assert np.ptp(res.extras["yaw"]) > 0.1 and np.abs(res.extras["roll"]).max() > 0.05
+        names = res.extras["rotor_names"]
+        assert len(names) == 4
+        for i, nm in enumerate(names):
+            tab = _timed(data[f"/thrust/{nm}"])
+            np.testing.assert_array_equal(_scalars(tab), res.extras["rotor_thrust"][:, i])
+
+    def test_blueprint_has_the_vehicle_panels(self, sixdof):
+        res, _ = sixdof
+        bp = recording.build_blueprint(res)
+        cols = bp.root_container.contents
+        origins = [str(v.origin) for v in cols[-1].contents]
+        assert origins == ["/attitude", "/position", "/thrust"]
+        assert len(recording.build_blueprint(make_result()).root_container.contents) == 3
+
+    def test_body_drawn_from_the_model_the_run_compiled(self, sixdof):
+        import mujoco
+
+        res, data = sixdof
+        ran = mujoco.MjModel.from_xml_string(res.extras["model_xml"])
+        template = mujoco.MjModel.from_xml_path(res.extras["model_path"])
+        origins = np.asarray(_static(data["/world/quadrotor/thrust"], "Arrows3D:origins"))
+        np.testing.assert_allclose(np.hypot(origins[:, 0], origins[:, 1]), 0.45, atol=1e-12)
+        np.testing.assert_allclose(origins, ran.site_pos[:4], atol=1e-12)
+        assert not np.allclose(origins, template.site_pos[:4])  # the template's arm is 0.3 m
+        info = _static(data["/info/result"], "TextDocument:text")[0]
+        assert "drawn from the model the run compiled" in info
+
+    def test_xml_that_does_not_compile_falls_back_to_the_file(self, tmp_path, model_file):
+        res = make_result(t_final=0.1, simulator="mujoco", model_path=str(model_file))
+        res.extras["model_xml"] = "<mujoco><worldbody><body><geom mesh='gone'/></body>" \
+                                  "</worldbody></mujoco>"
+        data = read_rrd(recording.write_recording(res, tmp_path))
+        assert "/world/quadrotor/geoms/frame" in data
+        assert "does not compile on its own" in _static(data["/info/result"],
+                                                        "TextDocument:text")[0]
