@@ -41,6 +41,7 @@ from matplotlib.ticker import (
     NullFormatter,
     NullLocator,
 )
+from matplotlib.transforms import ScaledTranslation
 
 from .outputs import file_mode
 from .result import SimResult, Status
@@ -130,6 +131,74 @@ def _finite(y: np.ndarray) -> np.ndarray:
     y = np.asarray(y, dtype=float)
     with np.errstate(invalid="ignore"):
         return np.where(np.isfinite(y) & (np.abs(y) <= PLOT_MAX), y, np.nan)
+
+
+#: A time series is decimated for drawing only when it has more than this many samples per
+#: pixel column of the PNG (:func:`envelope_indices`); below it every sample is drawn.
+DECIMATE_ABOVE = 4
+
+
+def envelope_indices(t: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray | None:
+    """The samples that draw the same line as all of them at ``columns`` pixel columns.
+
+    The time range ``[t[0], t[-1]]`` is cut into ``columns`` equal bins (each no wider
+    than one pixel column of an axis spanning at least that range at that width); in
+    each bin the first, the last, the smallest and the largest finite sample are kept
+    (the M4 aggregation of Jugel et al., VLDB 2014: a line rasterised at that width
+    looks the same), and around every gap of non-finite samples its finite neighbours
+    and one non-finite sample, so the gap stays a gap. Peaks are never dropped: every
+    bin's extremes are among the kept samples, so the global and every local extreme
+    that can be told apart at that width is drawn. A step line (``steps-post``) keeps
+    its picture too: the value held between two kept samples is the earlier one.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Non-decreasing, finite times.
+    y : ndarray, shape (N,)
+    columns : int
+        Pixel columns the line may span (at least 1).
+
+    Returns
+    -------
+    ndarray of int or None
+        Increasing indices into ``t``/``y``, or None when there is nothing to gain
+        (``N <= DECIMATE_ABOVE * columns``, a degenerate or non-finite time axis).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = t.size
+    if n <= DECIMATE_ABOVE * max(int(columns), 1) or y.shape != t.shape:
+        return None
+    t0, t1 = float(t[0]), float(t[-1])
+    if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0) or np.any(np.diff(t) < 0):
+        return None
+    col = np.minimum(((t - t0) * (columns / (t1 - t0))).astype(np.int64), columns - 1)
+    first = np.empty(n, dtype=bool)
+    first[0] = True
+    np.not_equal(col[1:], col[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    last = np.zeros(n, dtype=bool)
+    last[np.r_[starts[1:] - 1, n - 1]] = True
+    gid = np.cumsum(first) - 1
+    fin = np.isfinite(y)
+    lo = np.where(fin, y, np.inf)
+    hi = np.where(fin, y, -np.inf)
+    keep = first | last
+    keep |= fin & (lo == np.minimum.reduceat(lo, starts)[gid])
+    keep |= fin & (hi == np.maximum.reduceat(hi, starts)[gid])
+    if not fin.all():  # the ends of every gap, and one non-finite sample inside it
+        edge = np.zeros(n, dtype=bool)
+        edge[1:] |= fin[1:] != fin[:-1]
+        edge[:-1] |= fin[:-1] != fin[1:]
+        keep |= edge
+    return np.flatnonzero(keep)
+
+
+def _line_data(t: np.ndarray, y: np.ndarray, fig: Figure) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` to draw in ``fig``: :func:`envelope_indices` at the PNG's pixel width."""
+    idx = envelope_indices(t, y, int(math.ceil(fig.get_figwidth() * DPI)))
+    return (t, y) if idx is None else (np.asarray(t)[idx], np.asarray(y)[idx])
 
 
 def format_seconds(v: float, _pos=None) -> str:
@@ -438,7 +507,7 @@ def plot_states(result: SimResult, *, rug: bool = True, yscale: str = "linear",
     extra = _marker_kw(result)
     for i in range(n):
         ax = axes[i]
-        ax.plot(t, x[:, i], color="tab:blue", lw=1.2, **extra)
+        ax.plot(*_line_data(t, x[:, i], fig), color="tab:blue", lw=1.2, **extra)
         ax.axhline(0.0, color="0.5", lw=0.6, zorder=1)
         _apply_yscale(ax, x[:, i], yscale, delta=0.0, ratio=1e4)
         label = labels[i]
@@ -447,12 +516,14 @@ def plot_states(result: SimResult, *, rug: bool = True, yscale: str = "linear",
         ax.set_ylabel(label, fontsize=_FS["label"])
         style_axes(ax)
     ax_u = axes[n]
-    ax_u.plot(t, _finite(result.u), color="tab:red", lw=1.0, drawstyle="steps-post", **extra)
+    ax_u.plot(*_line_data(t, _finite(result.u), fig), color="tab:red", lw=1.0,
+              drawstyle="steps-post", **extra)
     ax_u.axhline(0.0, color="0.5", lw=0.6, zorder=1)
     _apply_yscale(ax_u, result.u, yscale, delta=0.0, ratio=1e4)
     ax_u.set_ylabel("input $u$", fontsize=_FS["label"])
     style_axes(ax_u)
-    fig.align_ylabels(axes)
+    fig.align_ylabels(axes)  # for a direct savefig; save_figures aligns them once
+    fig._smcone_align_y = [list(axes)]
     if rug:
         _rug(axes[-1], result)
     _mark_status(axes, result)
@@ -495,7 +566,8 @@ def plot_sliding(result: SimResult, *, yscale: str = "auto", rug: bool = True) -
     _shade_runs(ax, pc_only, t, t1, color=_BAND_COLOR, alpha=0.45, zorder=0)
     extra = _marker_kw(result)
     for key in ("s_hat", "s_check", "s"):
-        ax.plot(t, _finite(getattr(result, key)), label=_S_LABEL[key], zorder=3,
+        ax.plot(*_line_data(t, _finite(getattr(result, key)), fig), label=_S_LABEL[key],
+                zorder=3,
                 **_S_STYLE[key], **extra)
     ax.axhline(0.0, color="0.4", lw=0.6, zorder=2)
     handles, labels = ax.get_legend_handles_labels()
@@ -856,12 +928,96 @@ def plot_comparison(results: Mapping[str, SimResult]) -> Figure:
 
 
 # -- writing ----------------------------------------------------------------------------
+#: zlib level of the PNGs: lossless at any level; 1 writes in a fraction of the time of
+#: the default 6 for files ~1.3x larger.
+PNG_COMPRESS_LEVEL = 1
+
+
+def _aligned_ylabel_x(axes: Sequence, renderer) -> float | None:
+    """Display x at which ``Figure.align_ylabels`` puts the y labels of ``axes`` (left
+    labels): the leftmost tick label or left spine of the group, minus the label pad.
+    None where matplotlib's internals differ from the ones read here."""
+    try:
+        x0 = math.inf
+        for ax in axes:
+            axis = ax.yaxis
+            if axis.get_label_position() != "left":
+                return None
+            ticks = axis._update_ticks()
+            boxes, _ = axis._get_ticklabel_bboxes(ticks, renderer)
+            spine = ax.spines.get("left", ax)
+            x0 = min([x0, spine.get_window_extent(renderer).x0] + [b.x0 for b in boxes])
+        pad = axes[0].yaxis.labelpad * axes[0].figure.dpi / 72
+    except AttributeError:
+        return None
+    return x0 - pad if math.isfinite(x0) else None
+
+
+def _render_png(fig: Figure, fh) -> None:
+    """``fig.savefig(fh, format="png", dpi=DPI)``, drawn once.
+
+    ``savefig`` on a figure with a layout engine draws it twice (once without output,
+    for the layout) and, with ``align_ylabels``, recomputes every aligned axis' ticks for
+    each of its siblings at every pass. Here the constrained layout is computed once at
+    :data:`DPI`, the figure's engine is set aside and ``savefig`` draws once. Aligned y
+    labels (``_smcone_align_y`` on the figure: the groups :func:`plot_states` aligns)
+    are placed where ``align_ylabels`` puts them, after a first layout pass: the group's
+    leftmost tick label (or left spine) minus the label pad, at a fixed distance from
+    each axes' left edge; the layout then starts again from the grid's own positions. Where
+    matplotlib's internals differ from the ones read here: the plain ``savefig``.
+    """
+    engine = fig.get_layout_engine()
+    groups = getattr(fig, "_smcone_align_y", [])
+    kw = dict(format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    try:
+        grouper = fig._align_label_groups["y"] if groups else None
+        for group in groups:  # aligned below, once, instead of at every pass
+            for ax in group:
+                grouper.remove(ax)
+    except (AttributeError, KeyError):
+        engine = None
+    if engine is None:
+        fig.savefig(fh, **kw)
+        return
+    dpi = fig.dpi
+    fig.set_dpi(DPI)
+    try:
+        renderer = fig.canvas.get_renderer()
+        engine.execute(fig)
+        placed = False
+        for group in groups:
+            x = _aligned_ylabel_x(group, renderer)
+            if x is None:
+                continue
+            for ax in group:  # a fixed distance left of the axes (tick labels do not scale)
+                dx = (x - ax.get_window_extent(renderer).x0) / fig.dpi
+                ax.yaxis.set_label_coords(
+                    0.0, ax.yaxis.label.get_position()[1],
+                    transform=ax.transAxes + ScaledTranslation(dx, 0.0, fig.dpi_scale_trans))
+                placed = True
+        if placed:  # again from the grid's own positions, as savefig's one layout starts
+            for ax in fig.axes:
+                spec = ax.get_subplotspec()
+                if spec is not None:
+                    ax.set_subplotspec(spec)
+            engine.execute(fig)
+        fig.set_layout_engine(None)  # laid out: savefig draws once
+        try:
+            if fig.get_layout_engine() is not None:  # rcParams ask for another engine
+                fig.set_layout_engine("none")
+            fig.savefig(fh, **kw)
+        finally:
+            fig.set_layout_engine(engine)
+    finally:
+        fig.set_dpi(dpi)
+
+
 def _write_png(fig: Figure, path: Path) -> Path:
     """Save ``fig`` to ``path`` whole: a temporary file in the same folder, then rename."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".png.tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
+            _render_png(fig, fh)
         os.chmod(tmp, file_mode())  # mkstemp makes it 0600; the umask decides
         os.replace(tmp, path)
     except BaseException:

@@ -441,3 +441,85 @@ def test_real_linear_run(tmp_path):
     k = np.rint(tt / r.dt).astype(int)
     np.testing.assert_array_equal(trig.get_xdata(), x[k, 0])
     np.testing.assert_array_equal(trig.get_ydata(), x[k, 1])
+
+
+# -- what cannot be seen at the PNG's resolution (issue 14) -----------------------------
+class TestEnvelope:
+    """Long series are drawn as their per-pixel-column envelope: no extreme is dropped."""
+
+    @staticmethod
+    def _series(n=60_000, seed=0):
+        rng = np.random.default_rng(seed)
+        t = np.linspace(0.0, 20.0, n)
+        y = np.sin(t) + 0.3 * np.sign(np.sin(400 * t)) + 0.01 * rng.standard_normal(n)
+        spikes = rng.choice(n, 25, replace=False)
+        y[spikes] += rng.choice([-5.0, 5.0], 25) * rng.uniform(0.5, 2.0, 25)  # 1-sample peaks
+        y[1000:1040] = np.nan  # a gap
+        y[-1] = np.nan
+        return t, y, spikes
+
+    def test_every_extreme_of_every_column_is_kept(self):
+        t, y, spikes = self._series()
+        cols = 1125
+        idx = plots.envelope_indices(t, y, cols)
+        assert idx is not None and np.all(np.diff(idx) > 0) and idx.size < t.size / 10
+        kept = np.zeros(t.size, bool)
+        kept[idx] = True
+        assert kept[spikes].all()  # every one-sample peak
+        col = np.minimum(((t - t[0]) * (cols / (t[-1] - t[0]))).astype(int), cols - 1)
+        for c in np.unique(col):
+            sel = np.flatnonzero(col == c)
+            fin = sel[np.isfinite(y[sel])]
+            assert kept[sel[0]] and kept[sel[-1]]
+            if fin.size:
+                assert y[idx][col[idx] == c][np.isfinite(y[idx][col[idx] == c])].max() == \
+                    y[fin].max()
+                assert np.nanmin(y[idx][col[idx] == c]) == y[fin].min()
+        # the gap stays a gap: its neighbours and a NaN inside it are kept
+        assert kept[999] and kept[1040] and np.isnan(y[idx][(idx >= 1000) & (idx < 1040)]).all()
+        assert (idx >= 1000).any() and ((idx >= 1000) & (idx < 1040)).any()
+        assert np.isnan(y[idx[-1]])
+
+    def test_short_series_are_drawn_whole(self):
+        t = np.linspace(0, 1, 4 * 1125)
+        assert plots.envelope_indices(t, np.sin(t), 1125) is None
+        assert plots.envelope_indices(t[::-1], t, 10) is None  # not increasing
+
+    def test_long_run_figures_draw_the_envelope(self, surf3):
+        r = make_result(surf3, [1.0, 2.0, -1.5], t_final=50.0, dt=1e-3, every=97, rate=0.05)
+        r.x[12_345, 1] = 40.0  # one-sample peak
+        fig = plots.plot_states(r)
+        line = fig.axes[1].get_lines()[0]
+        y = np.asarray(line.get_ydata())
+        assert len(y) < len(r.t) / 4
+        assert y.max() == 40.0 and y.min() == r.x[:, 1].min()
+        for ax, full in zip(fig.axes[:3], r.x.T, strict=True):
+            yy = ax.get_lines()[0].get_ydata()
+            assert yy.max() == full.max() and yy.min() == full.min()
+        lu = fig.axes[3].get_lines()[0]
+        assert lu.get_drawstyle() == "steps-post"
+        assert lu.get_ydata().max() == r.u.max() and lu.get_ydata().min() == r.u.min()
+        ax = plots.plot_sliding(r).axes[0]
+        s_line = next(ln for ln in ax.get_lines() if ln.get_label() == plots._S_LABEL["s"])
+        assert s_line.get_ydata().max() == r.s.max() and s_line.get_ydata().min() == r.s.min()
+
+
+class TestDrawnOnce:
+    def _pixels(self, data: bytes) -> np.ndarray:
+        from PIL import Image
+
+        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+    @pytest.mark.parametrize("make", ALL_ONE_RUN, ids=lambda f: f.__name__)
+    def test_same_picture_as_savefig_drawn_once(self, ex1, make, monkeypatch):
+        # Pixel for pixel what savefig (two draws, align_ylabels at every pass) gives.
+        plain = io.BytesIO()
+        make(ex1).savefig(plain, format="png", dpi=plots.DPI)
+        draws = []
+        orig = Figure.draw
+        monkeypatch.setattr(Figure, "draw", lambda self, r: (draws.append(1), orig(self, r)))
+        once = io.BytesIO()
+        plots._render_png(make(ex1), once)
+        assert len(draws) == 1
+        np.testing.assert_array_equal(self._pixels(once.getvalue()),
+                                      self._pixels(plain.getvalue()))
