@@ -25,6 +25,11 @@ recording_share              share of a quadrotor MuJoCo run's wall time spent b
 batched_traj_steps_per_s     Example 3 (practical cone), B = 1000 initial states, 2 s, dt 1e-3,
                              simulate_batched with record=False: B x steps / wall (set-up,
                              loop and the per-trajectory summary included)
+outputs_share                the README's main job (`smcone run quadrotor_designed --force`)
+                             as a whole process: (whole - same with --no-figures --no-rrd) /
+                             whole, i.e. the share of the figures and the recording; median
+                             of --repeat (>= 3) of each, measured alternately
+outputs_seconds              whole - bare (median), s
 sweep_speedup_2_workers      smcone.sweep.run_sweep of 8 runs of example3 at its own
                              horizon (t_final 20 s; 8 values of triggers.n): wall time on
                              1 worker (in-process) / on 2 local processes (pool start-up
@@ -154,6 +159,7 @@ def main() -> None:
                                                  t_final=t_b, dt=ex3["dt"], record=False),
                         args.repeat)
         out["batched_traj_steps_per_s_pure"] = n_traj * round(t_b / ex3["dt"]) / el_b
+    out.update(outputs_share(args.repeat))
     if not args.no_sweep:
         out.update(sweep_speedup(args.repeat))
     if kernels.AVAILABLE:
@@ -201,6 +207,30 @@ def compile_cost() -> dict[str, float]:
         hot = float(subprocess.run([sys.executable, "-c", WARM_CODE], env=env, check=True,
                                    capture_output=True, text=True).stdout.split()[-1])
     return {"fast_compile_seconds": cold, "fast_cache_load_seconds": hot}
+
+
+def outputs_share(repeat: int) -> dict[str, float]:
+    """The main job as whole processes, with and without figures and recording."""
+    import statistics
+    import subprocess
+    import sys
+
+    def job(tmp: str, *extra: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "smcone.cli", "run", "quadrotor_designed",
+                        "--force", "--out", str(Path(tmp) / "run"), *extra], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - t0
+
+    whole, bare = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        job(tmp, "--no-figures", "--no-rrd")  # warm-up: file caches
+        for _ in range(max(repeat, 3)):
+            whole.append(job(tmp))
+            bare.append(job(tmp, "--no-figures", "--no-rrd"))
+    w, b = statistics.median(whole), statistics.median(bare)
+    return {"outputs_whole_seconds": w, "outputs_bare_seconds": b, "outputs_seconds": w - b,
+            "outputs_share": (w - b) / w}
 
 
 def planar_ratio(repeat: int) -> dict[str, float]:

@@ -228,3 +228,26 @@ class TestCoupling:
             if not splits:
                 assert not over.any()
             assert abs(r.n_triggers - ref.n_triggers) < 0.01 * ref.n_triggers
+
+
+@pytest.mark.slow
+def test_coupling_table_rows_are_what_the_command_regenerates():
+    # docs/mujoco.md's coupling table comes from `python benchmarks/coupling.py` (10 s):
+    # two of its rows, regenerated, are found verbatim in the doc.
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("coupling", root / "benchmarks/coupling.py")
+    coupling = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(coupling)
+    doc = (root / "docs/mujoco.md").read_text()
+    cases = dict(coupling.CASES)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref, _ = build.run(scenario.load("quadrotor_mujoco", ["t_final=10.0"]))
+        name = "yaw rate 1 rad/s"
+        r, _ = build.run(scenario.load("quadrotor_6dof", ["t_final=10.0", *cases[name]]))
+    for row in (coupling.row("isolated axis (planar rig)", ref, ref),
+                coupling.row(name, r, ref)):
+        assert row in doc, row
