@@ -596,8 +596,9 @@ class Quad6DofLoop:
             t = k * dt
             ql = qpos.tolist()
             vl = qvel.tolist()
+            al = act.tolist()
             x1, x2, th, x4, x5, roll, yaw, rzz, c, s = body_state(
-                ql, vl, act.tolist(), a, b, prow, actadr, poff)
+                ql, vl, al, a, b, prow, actadr, poff)
             x[0], x[1], x[2], x[3], x[4] = x1, x2, th, x4, x5
             status = None
             if not x1 * x1 + x2 * x2 + th * th + x4 * x4 + x5 * x5 <= lim2:
@@ -625,7 +626,7 @@ class Quad6DofLoop:
                         sat = True
             if k % every == 0 or status is not None:
                 rows.append([t, x1, x2, th, x4, x5, u, dk, roll, th, yaw, 1.0 if sat else 0.0]
-                            + ql + vl + act.tolist() + base)
+                            + ql + vl + al + base)
                 if len(rows) == block:
                     REC[i:i + block] = rows
                     i += block
