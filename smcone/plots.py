@@ -25,6 +25,7 @@ import math
 import os
 import re
 import tempfile
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -928,6 +929,8 @@ def plot_comparison(results: Mapping[str, SimResult]) -> Figure:
 
 
 # -- writing ----------------------------------------------------------------------------
+_RENDER_LOCK = threading.RLock()
+
 #: zlib level of the PNGs: lossless at any level; 1 writes in a fraction of the time of
 #: the default 6 for files ~1.3x larger.
 PNG_COMPRESS_LEVEL = 1
@@ -979,6 +982,13 @@ def _render_png(fig: Figure, fh) -> None:
     if engine is None:
         fig.savefig(fh, **kw)
         return
+    # The lock every Figure.draw takes (class-wide): matplotlib's text layout is not
+    # thread-safe, and the layout below runs outside a draw.
+    with getattr(Figure, "_render_lock", _RENDER_LOCK):
+        _render_once(fig, fh, engine, groups, kw)
+
+
+def _render_once(fig: Figure, fh, engine, groups: list, kw: dict) -> None:
     dpi = fig.dpi
     fig.set_dpi(DPI)
     try:
