@@ -266,7 +266,8 @@ _VEHICLE_SERIES = (("/attitude/roll", "roll", "roll φ", "rad"),
 
 def _vehicle_series(result: SimResult) -> tuple[list[tuple[str, str, np.ndarray]],
                                                 list[tuple[str, str, np.ndarray]]]:
-    """The other axes' series and the rotor thrusts a result carries.
+    """The other axes' series and the rotor thrusts of a free-flying vehicle's result
+    (``extras["vehicle"] == "6dof"``; nothing for the planar rig, whose layout stays).
 
     Returns
     -------
@@ -277,6 +278,8 @@ def _vehicle_series(result: SimResult) -> tuple[list[tuple[str, str, np.ndarray]
         ``extras["rotor_names"]``.
     """
     n, ex = len(result.t), result.extras
+    if ex.get("vehicle") != "6dof":  # the planar rig: its pitch axis is the whole story
+        return [], []
     series = []
     for entity, key, name, unit in _VEHICLE_SERIES:
         v = ex.get(key)

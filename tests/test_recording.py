@@ -710,6 +710,9 @@ class TestFreeFlyingVehicle:
         origins = [str(v.origin) for v in cols[-1].contents]
         assert origins == ["/attitude", "/position", "/thrust"]
         assert len(recording.build_blueprint(make_result()).root_container.contents) == 3
+        planar = make_result(simulator="mujoco")
+        planar.extras["z"] = np.ones(len(planar.t))  # the planar rig records z too
+        assert len(recording.build_blueprint(planar).root_container.contents) == 3
 
     def test_body_drawn_from_the_model_the_run_compiled(self, sixdof):
         import mujoco
