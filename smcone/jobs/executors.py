@@ -1,13 +1,17 @@
 """Executors: run a row function over tasks in this process, on local processes or on Dask.
 
 :func:`run_tasks` is the executor (yields ``(index, row)`` as rows arrive); :func:`run_all`
-runs every distinct task once and returns the rows in task order. Workers run one BLAS
-thread (:func:`blas_threads`); a dead worker raises
-:class:`~smcone.errors.ExecutorError`. :class:`Progress` draws the progress line.
+runs every distinct task once and returns the rows in task order. The local processes
+are one persistent pool, reused by every call of this process that asks for the same
+number of workers (:func:`shutdown_pool` stops it; it also stops at exit). Workers run one
+BLAS thread (:func:`blas_threads`); a dead worker raises
+:class:`~smcone.errors.ExecutorError` (and the next call forks a fresh pool).
+:class:`Progress` draws the progress line.
 """
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as cf
 import contextlib
 import os
@@ -21,7 +25,7 @@ from ..errors import ExecutorError, MissingDependency
 from .tasks import Task
 
 __all__ = ["run_tasks", "run_all", "Progress", "blas_threads", "openblas_libraries",
-           "check_dask"]
+           "check_dask", "shutdown_pool"]
 
 
 # -- BLAS threads --------------------------------------------------------------------------
@@ -111,12 +115,21 @@ def _mp_context():
     return mp.get_context()
 
 
-def _warm_imports(tasks: Sequence[Task]) -> None:
+def _warm_imports(tasks: Sequence[Any]) -> None:
     # Forked workers inherit these instead of importing them each.
     from .. import build, metrics, scenario, sim_linear  # noqa: F401
 
-    if any(t.simulator == "mujoco" or any("mujoco" in o for o in t.overrides)
-           for t in tasks) or scenario.load(tasks[0].scenario)["simulator"] == "mujoco":
+    runs = [t for t in tasks if isinstance(t, Task)]
+    if not runs:
+        return
+    mujoco = any(t.simulator == "mujoco" or any("mujoco" in o for o in t.overrides)
+                 for t in runs)
+    if not mujoco:
+        try:
+            mujoco = scenario.load(runs[0].scenario)["simulator"] == "mujoco"
+        except Exception:  # noqa: BLE001 - the task's own row reports a bad scenario
+            mujoco = False
+    if mujoco:
         from .. import sim_mujoco  # noqa: F401
 
 
@@ -130,23 +143,78 @@ def _in_process(fn: RowFn, tasks: Sequence[Any]):
         yield ((i, fn(t)) for i, t in enumerate(tasks))
 
 
+class _Pool:
+    """The persistent local pool of this process: forked once, reused by every
+    :func:`run_tasks` call that asks for the same number of workers.
+
+    A worker that has run one task keeps its imports and caches (scenario files, step
+    maps, compiled code) for the next, and a sweep or study that calls :func:`run_tasks`
+    several times (or a notebook running sweep after sweep) pays for starting and stopping
+    processes once. The pool is replaced when another size is asked for, dropped when a
+    worker dies or a call is interrupted (the next call forks a fresh one) and shut down
+    at interpreter exit (:func:`shutdown_pool` does it by hand).
+    """
+
+    executor: cf.ProcessPoolExecutor | None = None
+    workers = 0
+    pid = 0
+
+    @classmethod
+    def get(cls, workers: int, tasks: Sequence[Any]) -> cf.ProcessPoolExecutor:
+        if cls.executor is not None and (cls.workers != workers or cls.pid != os.getpid()):
+            shutdown_pool()
+        if cls.executor is None:
+            _warm_imports(tasks)
+            # no pool threads run while the new workers fork (the old pool was joined)
+            cls.executor = cf.ProcessPoolExecutor(max_workers=workers,
+                                                  mp_context=_mp_context(),
+                                                  initializer=_init_worker)
+            cls.workers, cls.pid = workers, os.getpid()
+        return cls.executor
+
+    @classmethod
+    def drop(cls) -> None:
+        ex, cls.executor, cls.workers = cls.executor, None, 0
+        if ex is not None:
+            ex.shutdown(wait=False, cancel_futures=True)
+
+
+def shutdown_pool(wait: bool = True) -> None:
+    """Stop the persistent local pool's workers (if any); the next call forks new ones.
+
+    A worker is forked once, so it runs the package as it was then: after changing a
+    module in this process (a monkeypatch in a test), call this before the next run.
+    """
+    ex, _Pool.executor, _Pool.workers = _Pool.executor, None, 0
+    if ex is not None and _Pool.pid == os.getpid():
+        ex.shutdown(wait=wait, cancel_futures=True)
+
+
+atexit.register(shutdown_pool)
+
+
 @contextlib.contextmanager
 def _local_pool(fn: RowFn, tasks: Sequence[Any], workers: int):
-    _warm_imports(tasks)
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
-                                initializer=_init_worker)
-    futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+    ex = _Pool.get(workers, tasks)
+    try:
+        futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+    except (RuntimeError, cf.process.BrokenProcessPool):  # shut down or broken meanwhile
+        _Pool.drop()
+        ex = _Pool.get(workers, tasks)
+        futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
     try:
         yield ((futs[f], f.result()) for f in cf.as_completed(futs))
     except cf.process.BrokenProcessPool as exc:
-        ex.shutdown(wait=False, cancel_futures=True)
+        _Pool.drop()
         raise ExecutorError(f"a worker process died ({exc}); the finished rows are in the "
                             f"journal, rerun with --resume to finish") from None
     except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)
+        # interrupted (Ctrl-C, a caller's exception): this call's queued tasks are
+        # cancelled and the pool is dropped, so that no later call waits behind them
+        for f in futs:
+            f.cancel()
+        _Pool.drop()
         raise
-    else:
-        ex.shutdown(wait=True)
 
 
 def _distributed():
@@ -195,8 +263,8 @@ def run_tasks(fn: RowFn, tasks: Sequence[Any], *, workers: int | None = None,
     tasks : sequence
         :class:`Task` objects or subclasses.
     workers : int, optional
-        Local processes (default ``os.cpu_count()``, at most one per task); 1 runs in
-        this process (with one BLAS thread).
+        Local processes of the persistent pool (default ``os.cpu_count()``); 1, or a
+        single task, runs in this process (with one BLAS thread).
     dask : str, optional
         A Dask scheduler address (``tcp://host:8786``): run there instead.
 
@@ -212,12 +280,12 @@ def run_tasks(fn: RowFn, tasks: Sequence[Any], *, workers: int | None = None,
     MissingDependency
         ``dask`` given without ``distributed`` installed.
     """
-    n = min(workers or os.cpu_count() or 1, max(len(tasks), 1))
+    n = workers or os.cpu_count() or 1
     if not tasks:
         ctx: Any = contextlib.nullcontext(iter(()))
     elif dask:
         ctx = _dask_pool(fn, tasks, dask)
-    elif n == 1:
+    elif n == 1 or len(tasks) == 1:
         ctx = _in_process(fn, tasks)
     else:
         ctx = _local_pool(fn, tasks, n)
