@@ -40,7 +40,7 @@ from .resources import data_dir
 
 __all__ = [
     "QuadrotorParams", "AltitudeGains", "PitchAxis", "Linearization", "DEFAULT_MODEL_PATH",
-    "load_model", "linearize", "linearize_full",
+    "load_model", "linearize", "linearize_full", "discrete_to_continuous",
 ]
 
 #: The bundled MJCF file.
@@ -384,9 +384,11 @@ class Linearization:
     method: str
 
 
-def _discrete_to_continuous(Ad: np.ndarray, Bd: np.ndarray,
-                            h: float) -> tuple[np.ndarray, np.ndarray]:
-    # ZOH inverse: logm([[Ad, Bd], [0, I]]) / h = [[A, B], [0, 0]].
+def discrete_to_continuous(Ad: np.ndarray, Bd: np.ndarray,
+                           h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ZOH inverse: ``A`` (nx, nx) and ``B`` (nx, nu) of the continuous system whose
+    step ``h`` (s) is ``(Ad, Bd)``, from ``logm([[Ad, Bd], [0, I]]) / h = [[A, B], [0, 0]]``
+    (used on ``mjd_transitionFD``'s one-step maps)."""
     nx, nu = Bd.shape
     M = np.zeros((nx + nu, nx + nu))
     M[:nx, :nx] = Ad
@@ -408,7 +410,7 @@ def _transition(model: mujoco.MjModel, axis: PitchAxis, h: float, z: float, eps:
     Ad = np.zeros((nx, nx))
     Bd = np.zeros((nx, m.nu))
     mujoco.mjd_transitionFD(m, d, eps, centered, Ad, Bd, None, None)
-    return _discrete_to_continuous(Ad, Bd, h)
+    return discrete_to_continuous(Ad, Bd, h)
 
 
 def linearize_full(model: mujoco.MjModel | None = None, *, z: float = 1.0,

@@ -45,7 +45,7 @@ import numpy as np
 
 from .disturbances import Disturbance
 from .errors import ModelError
-from .mujoco_model import QuadrotorParams, _discrete_to_continuous
+from .mujoco_model import QuadrotorParams, discrete_to_continuous
 from .result import SimResult, Status
 from .sim_mujoco import STATE_NAMES, check_loop_inputs, control_substeps
 from .strategy import Controller
@@ -409,7 +409,7 @@ def linearize_6dof(vehicle: Vehicle, gains: OtherAxesGains | None = None, *, z: 
         m, d = _hover_data(vehicle, h, z)
         Ad, Bd = np.zeros((nx, nx)), np.zeros((nx, nu))
         mujoco.mjd_transitionFD(m, d, eps, True, Ad, Bd, None, None)
-        return _discrete_to_continuous(Ad, Bd, h)
+        return discrete_to_continuous(Ad, Bd, h)
 
     A1, B1 = cont(timestep)
     A2, B2 = cont(timestep / 2)

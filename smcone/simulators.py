@@ -10,14 +10,15 @@ name          function                                    runs
 ============  ==========================================  =====================================
 ``fixed``     :func:`smcone.sim_linear.simulate_fixed`    a linear plant, fixed step (exact ZOH)
 ``exact``     :func:`smcone.sim_linear.simulate_exact`    a linear plant, event-located triggers
-``mujoco``    :func:`smcone.sim_mujoco.simulate_mujoco`   the MuJoCo quadrotor pitch axis
+``mujoco``    :func:`smcone.sim_mujoco.simulate_mujoco`   the MuJoCo quadrotor (see below)
 ``batched``   :func:`smcone.sim_batched.simulate_batched` many initial states, fixed step
 ============  ==========================================  =====================================
 
 ``fixed``, ``exact`` and ``mujoco`` run one scenario (:data:`SCENARIO_SIMULATORS`);
 ``batched`` takes a batch of initial states and a :class:`~smcone.strategy.Strategy` and
 is called directly (its results equal ``fixed`` per trajectory to rounding, see
-``docs/simulators.md``).
+``docs/simulators.md``). ``mujoco`` is the planar pitch rig; for a free-body model
+:func:`smcone.build.run` runs :func:`smcone.quad6dof.simulate_6dof` instead.
 """
 
 from __future__ import annotations

@@ -66,6 +66,15 @@ def test_write_run_is_the_folder_smcone_run_writes(tmp_path):
         smcone.write_run(res, api)
 
 
+def test_write_run_of_a_mujoco_run_keeps_its_model(tmp_path):
+    res = smcone.simulate(smcone.load("quadrotor_mujoco", t_final=0.1))
+    smcone.write_run(res, tmp_path, figures=False, rrd=False)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["model"]["sha256"] == res.extras["model_sha256"]
+    assert (tmp_path / "model.xml").read_text() == res.extras["model_xml"]
+    assert summary["ended_early"] is False and summary["n_steps"] == 100
+
+
 def test_summary_matches_summary_json(tmp_path):
     res = smcone.simulate(smcone.load("example3", t_final=0.5))
     smcone.write_run(res, tmp_path, figures=False, rrd=False)
