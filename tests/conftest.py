@@ -31,14 +31,62 @@ from smcone.simulators import SIMULATORS  # noqa: E402
 #: is marked ``slow`` (``python -m pytest -m "not slow"`` skips it).
 LONG_RUN_FIXTURES = frozenset({"paper_run", "recorded_run", "quick"})
 
+#: Modules that exercise the package end to end (subprocesses, the command line, MuJoCo,
+#: figures, recordings, the studies, worker processes): every test in them is ``slow``.
+INTEGRATION_MODULES = frozenset({
+    "test_api.py", "test_cli.py", "test_compare.py", "test_design.py", "test_jobs.py",
+    "test_mjcf.py", "test_mujoco_loop.py", "test_oracle.py", "test_packaging.py",
+    "test_plots.py", "test_quad6dof.py", "test_readings.py", "test_recording.py",
+    "test_run_folder.py", "test_scenarios.py", "test_status.py", "test_study.py",
+    "test_study_readings.py", "test_sweep.py", "test_viewer.py",
+})
+
+#: Tests of the core modules over ~0.1 s each on a quiet machine (0.3 s measured under
+#: load, ``--durations``), by ``module::[class::]function`` (every parameter): ``slow``.
+SLOW_TESTS = frozenset({
+    "test_bound_limits.py::test_verdicts_per_mode_and_end",
+    "test_decision.py::TestDecide::test_against_reference",
+    "test_decision.py::TestNewRuleEverywhere::test_event_located_instants_are_zeros_of_its_guard",
+    "test_decision.py::TestNewRuleEverywhere::test_fixed_and_batched_share_the_instants",
+    "test_lyapunov.py::test_seeded_pairs_cover_both_outcomes",
+    "test_meta.py::test_core_modules_never_import_rerun_or_matplotlib",
+    "test_plant.py::test_regular_form_round_trip",
+    "test_plant.py::test_surface_to_regular_preserves_s_up_to_scale",
+    "test_sim_batched.py::TestBatch::test_block_size_does_not_matter",
+    "test_sim_batched.py::TestBatch::test_deterministic",
+    "test_sim_batched.py::TestBatch::test_disturbance_scale",
+    "test_sim_batched.py::TestBatch::test_laws_with_different_rows",
+    "test_sim_batched.py::TestBatch::test_record_false_keeps_the_summary",
+    "test_sim_batched.py::TestBatch::test_trajectories_do_not_interact",
+    "test_sim_batched.py::TestBatch::test_without_the_trigger_table",
+    "test_sim_batched.py::TestStops::test_divergence_threshold_per_trajectory",
+    "test_sim_batched.py::TestStops::test_non_finite_control_per_trajectory",
+    "test_sim_batched.py::TestStops::test_trigger_cap_per_trajectory",
+    "test_sim_linear.py::test_deterministic",
+    "test_sim_linear.py::test_exact_detects_accumulating_triggers_before_the_cap",
+    "test_sim_linear.py::test_exact_is_independent_of_output_step",
+    "test_sim_linear.py::test_fixed_and_exact_agree_until_cone_entry",
+    "test_sim_linear.py::test_fixed_step_gap_shrinks_with_dt",
+    "test_sim_linear.py::test_no_false_divergence",
+    "test_surfaces.py::test_design_surfaces_nests_S_in_D_in_regular_coordinates",
+    "test_surfaces.py::test_design_surfaces_places_poles",
+    "test_surfaces.py::test_membership_matches_definition",
+    "test_triggers.py::TestFirstFire::test_matches_reference",
+    "test_triggers.py::TestScalarGuards::test_scalar_equals_batched",
+})
+
 #: Modules whose tests are the paper's claims, marked ``paper`` (``-m paper`` runs them).
 PAPER_MODULES = frozenset({"test_paper.py", "test_study.py", "test_matched.py"})
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark the long paper runs ``slow`` and group the paper-claim tests under ``paper``."""
+    """Mark the long paper runs, the end-to-end modules and the longer core tests
+    ``slow`` (``-m "not slow"``: the quick loop of core unit tests) and group the
+    paper-claim tests under ``paper``."""
     for item in items:
-        if LONG_RUN_FIXTURES & set(getattr(item, "fixturenames", ())):
+        name = f"{item.path.name}::" + "::".join(item.nodeid.split("::")[1:]).split("[")[0]
+        if LONG_RUN_FIXTURES & set(getattr(item, "fixturenames", ())) \
+                or item.path.name in INTEGRATION_MODULES or name in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
         if item.path.name in PAPER_MODULES:
             item.add_marker(pytest.mark.paper)
