@@ -69,6 +69,17 @@ def _legend_below(fig, axes, ncol=3) -> None:
                    fontsize=_FS["legend"], frameon=False)
 
 
+def _analytic_lines(ax, analytic: Mapping[str, Any], k: str, xlim) -> None:
+    """The three analytic curves of a scaling panel: the cone's bound (as used and as
+    printed) and the band's."""
+    _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls="-",
+                   label=r"analytic bound $\min_{modes}$ lower_bound$(\|x\|)$")
+    _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls=":",
+                   which="min_paper", label="the same, as printed (15)/(27)")
+    _analytic_line(ax, analytic.get(f"{k}/band"), xlim, color=_BAND, ls="-", lw=0.7,
+                   label="analytic bound of the band ETM")
+
+
 def _analytic_line(ax, curve: Mapping[str, Any] | None, xlim, *, color, ls, label,
                    which="min_corrected", lw=1.0) -> None:
     if not curve:
@@ -143,12 +154,7 @@ def plot_scaling(rows: Sequence[Mapping[str, Any]], analytic: Mapping[str, Any],
                  ms=9, ls="none")
             line(f"{k}/band/mujoco-fine", "bound_min", "_band bound", color=_BAND,
                  marker="_", ms=9, ls="none")
-            _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls="-",
-                           label=r"analytic bound $\min_{modes}$ lower_bound$(\|x\|)$")
-            _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls=":",
-                           which="min_paper", label="the same, as printed (15)/(27)")
-            _analytic_line(ax, analytic.get(f"{k}/band"), xlim, color=_BAND, ls="-", lw=0.7,
-                           label="analytic bound of the band ETM")
+            _analytic_lines(ax, analytic, k, xlim)
             # where the pitch leaves the small-angle range
             r1 = pitch_one_rad()
             if r1:
@@ -179,12 +185,7 @@ def plot_scaling(rows: Sequence[Mapping[str, Any]], analytic: Mapping[str, Any],
                  ms=9, ls="none")
             line(f"{k}/band/exact", "bound_min", "_band bound", color=_BAND, marker="_",
                  ms=9, ls="none")
-            _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls="-",
-                           label=r"analytic bound $\min_{modes}$ lower_bound$(\|x\|)$")
-            _analytic_line(ax, analytic.get(f"{k}/cone"), xlim, color="black", ls=":",
-                           which="min_paper", label="the same, as printed (15)/(27)")
-            _analytic_line(ax, analytic.get(f"{k}/band"), xlim, color=_BAND, ls="-", lw=0.7,
-                           label="analytic bound of the band ETM")
+            _analytic_lines(ax, analytic, k, xlim)
             _finish_log_axes(ax, ys, dt_line=1e-3)
         ax.set_xlim(xlim[0] / 2, xlim[1] * 2)
         nu = _rows_nu(by, k)
