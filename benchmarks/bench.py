@@ -27,11 +27,13 @@ batched_traj_steps_per_s     Example 3 (practical cone), B = 1000 initial states
                              loop and the per-trajectory summary included)
 sweep_speedup_2_workers      smcone.sweep.run_sweep of 8 runs of example3 at its own
                              horizon (t_final 20 s; 8 values of triggers.n): wall time on
-                             1 worker (in-process) / on 2 local processes (pool start-up
-                             and each new process's first run included); best of
-                             --repeat (>= 3), the two measured alternately
-sweep_speedup_2_workers_t2   the same at t_final 2 s (runs of ~25 ms: the fixed cost of
-                             two new processes, ~0.1 s here, dominates)
+                             1 worker (in-process) / on 2 local processes; best of
+                             --repeat (>= 3), the two measured alternately. The local
+                             pool persists across calls (smcone.jobs), so its start-up
+                             and each new process's first run fall in the first repeat
+sweep_speedup_2_workers_t2   the same at t_final 2 s (runs of ~25 ms)
+sweep_speedup_2_workers_cold[_t2]  the same with a fresh pool for every repeat
+                             (jobs.shutdown_pool() before each): what one CLI sweep gets
 mujoco_ratio_pure            mujoco_ratio on the pure path (SMCONE_PURE), same run
 fast_compile_seconds         compiling every kernel the benchmark runs, from an empty cache
                              (a fresh process: first calls minus the same calls warm); never
@@ -269,6 +271,16 @@ def sweep_speedup(repeat: int) -> dict[str, float]:
         out[f"sweep_1_worker_seconds{suffix}"] = min(one)
         out[f"sweep_2_workers_seconds{suffix}"] = min(two)
         out[f"sweep_speedup_2_workers{suffix}"] = min(one) / min(two)
+        try:
+            from smcone.jobs import shutdown_pool
+        except ImportError:  # a tree without the persistent pool: every pool is fresh
+            continue
+        cold = []
+        for _ in range(max(repeat, 3)):
+            shutdown_pool()
+            cold.append(sweep(2, t_final))
+        out[f"sweep_2_workers_cold_seconds{suffix}"] = min(cold)
+        out[f"sweep_speedup_2_workers_cold{suffix}"] = min(one) / min(cold)
     return out
 
 
