@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 
 import pytest
 
@@ -75,11 +76,25 @@ def test_dead_worker_is_an_executor_error_and_the_next_call_recovers():
     assert sorted(run(pid_row, range(4))) == [0, 1, 2, 3]
 
 
-def test_interrupted_call_drops_its_queue():
+def sleepy_row(task: int) -> dict:
+    if task > 0:
+        time.sleep(60)  # a long run still going when the caller is interrupted
+    return {"task": task, "pid": os.getpid()}
+
+
+def test_interrupted_call_stops_its_workers():
+    """Ctrl-C / SIGTERM in the caller: queued tasks cancelled, running ones stopped (the
+    process can exit at once), and the next call gets a fresh pool."""
+    jobs.shutdown_pool()
+    t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
-        with jobs.run_tasks(pid_row, range(8), workers=2) as it:
-            for _ in it:
+        with jobs.run_tasks(sleepy_row, range(8), workers=2) as it:
+            for _, row in it:
+                pid = row["pid"]
                 raise KeyboardInterrupt
+    assert time.monotonic() - t0 < 30
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # the worker that was running a 60 s task is gone
     assert sorted(run(pid_row, range(4))) == [0, 1, 2, 3]
 
 

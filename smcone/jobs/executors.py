@@ -173,10 +173,23 @@ class _Pool:
         return cls.executor
 
     @classmethod
-    def drop(cls) -> None:
+    def drop(cls, *, kill: bool = False) -> None:
+        """Forget the pool; ``kill``: also terminate its workers (an interrupted call:
+        a task still running would otherwise keep the process alive at exit)."""
         ex, cls.executor, cls.workers = cls.executor, None, 0
-        if ex is not None:
-            ex.shutdown(wait=False, cancel_futures=True)
+        if ex is None:
+            return
+        # the executor has no public way to stop a running task (3.14 adds
+        # terminate_workers); its process table is read before shutdown clears it
+        procs = list((getattr(ex, "_processes", None) or {}).values()) if kill else []
+        if kill and hasattr(ex, "terminate_workers"):
+            ex.terminate_workers()
+            procs = []
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=5)
 
 
 def shutdown_pool(wait: bool = True) -> None:
@@ -213,7 +226,7 @@ def _local_pool(fn: RowFn, tasks: Sequence[Any], workers: int):
         # cancelled and the pool is dropped, so that no later call waits behind them
         for f in futs:
             f.cancel()
-        _Pool.drop()
+        _Pool.drop(kill=True)
         raise
 
 
