@@ -38,7 +38,7 @@ INTEGRATION_MODULES = frozenset({
     "test_mjcf.py", "test_mujoco_loop.py", "test_oracle.py", "test_packaging.py",
     "test_plots.py", "test_quad6dof.py", "test_readings.py", "test_recording.py",
     "test_run_folder.py", "test_scenarios.py", "test_status.py", "test_study.py",
-    "test_study_readings.py", "test_sweep.py", "test_viewer.py",
+    "test_study_readings.py", "test_study_tradeoff.py", "test_sweep.py", "test_viewer.py",
 })
 
 #: Tests of the core modules over ~0.1 s each on a quiet machine (0.3 s measured under

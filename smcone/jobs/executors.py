@@ -107,11 +107,14 @@ def _init_worker() -> None:
 
 def _mp_context():
     import multiprocessing as mp
+    import threading
 
-    # fork on Linux: workers start in milliseconds with the parent's imports (no threads
-    # are running in the parent when the pool starts); elsewhere the platform default.
+    # fork on Linux: workers start in milliseconds with the parent's imports. A fork while
+    # other threads run (a Dask client's, tqdm's monitor) can copy a lock held by one of
+    # them into the child, which then hangs: then forkserver (workers import the package
+    # afresh, ~1 s). Elsewhere the platform default.
     if sys.platform.startswith("linux"):
-        return mp.get_context("fork")
+        return mp.get_context("fork" if threading.active_count() == 1 else "forkserver")
     return mp.get_context()
 
 
