@@ -638,30 +638,10 @@ def run_sweep(scenario: str | Path, axes: Sequence[Axis], *, out: str | Path,
     _prepare(out, resume=resume, force=force, manifest=manifest)
     jobs.write_text(out / "sweep.json", json.dumps(manifest, indent=2) + "\n")
     journal = out / JOURNAL
-    done: dict[str, dict[str, Any]] = {}
-    if resume:
-        for r in read_journal(journal, repair=True):
-            done[r["key"]] = r
-    wanted = {t.key for t in tasks}
-    n_skipped = sum(k in done for k in wanted)
-    todo = [t for t in tasks if t.key not in done]
-    bar: jobs.Progress | None = None
-    n_run = 0
-    try:
-        with open(journal, "a", encoding="utf-8") as fh, \
-                jobs.run_tasks(run_task, todo, workers=workers, dask=dask) as rows_iter:
-            # after the pool has forked: tqdm starts a monitor thread
-            bar = jobs.Progress(len(tasks), n_skipped, progress, stream, label="sweep")
-            for _, row in rows_iter:
-                jobs.append_row(fh, row)
-                done[row["key"]] = row
-                n_run += 1
-                bar.update()
-                if on_row is not None:
-                    on_row(row)
-    finally:
-        if bar is not None:
-            bar.close()
+    ran = jobs.run_journaled(run_task, tasks, journal, resume=resume, workers=workers,
+                             dask=dask, progress=progress, stream=stream, label="sweep",
+                             on_row=on_row)
+    done, n_run, n_skipped = ran.rows, ran.n_run, ran.n_resumed
     rows = [{**done[t.key], "index": t.index} for t in tasks]
     files = [journal, out / "sweep.json"]
     files += write_tables(rows, out, [a.key for a in axes], parquet=parquet, stream=stream)

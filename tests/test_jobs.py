@@ -20,6 +20,12 @@ def pid_row(task: int) -> dict:
 
 
 def blas_row(task: int) -> dict:
+    # A run's imports map numpy's and scipy's OpenBLAS. A forkserver worker (the pool is
+    # made that way when another thread is alive) starts without them: those loaded after
+    # the worker started must run one thread too (OPENBLAS_NUM_THREADS).
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+
     from smcone.jobs import openblas_libraries
 
     return {"task": task, "threads": [get() for _, get in openblas_libraries()],

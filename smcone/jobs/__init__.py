@@ -19,7 +19,8 @@ Every client that runs many scenarios (``smcone compare``, ``smcone sweep``, the
   progress line (tqdm if installed);
 - the journal (:func:`read_journal`, :func:`append_row`: one JSON row per line, flushed
   per row) lets an interrupted client resume (``smcone sweep --resume``: rows whose
-  ``key`` is in the journal are not run again);
+  ``key`` is in the journal are not run again); :func:`run_journaled` is that loop,
+  written once for every resumable client;
 - :func:`csv_text`, :func:`write_text`, :func:`write_csv`, :func:`write_parquet` and
   :func:`write_figure` write tables and figures whole (temp file, then rename).
 
@@ -50,11 +51,13 @@ from __future__ import annotations
 
 from ..errors import ExecutorError, MissingDependency
 from .executors import (
+    Journaled,
     Progress,
     blas_threads,
     check_dask,
     openblas_libraries,
     run_all,
+    run_journaled,
     run_tasks,
     shutdown_pool,
 )
@@ -73,7 +76,7 @@ from .tables import (
 from .tasks import Outcome, Task, run_row, run_scenario, run_summary, run_task
 
 __all__ = ["Task", "Outcome", "run_scenario", "run_summary", "run_task", "run_row",
-           "run_tasks", "run_all",
+           "run_tasks", "run_all", "run_journaled", "Journaled",
            "ExecutorError", "MissingDependency", "Progress", "read_journal", "append_row",
            "cell", "csv_text", "write_text", "write_csv", "write_parquet", "write_figure",
            "blas_threads", "openblas_libraries", "check_dask", "shutdown_pool", "finite",

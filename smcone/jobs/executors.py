@@ -1,8 +1,9 @@
 """Executors: run a row function over tasks in this process, on local processes or on Dask.
 
 :func:`run_tasks` is the executor (yields ``(index, row)`` as rows arrive); :func:`run_all`
-runs every distinct task once and returns the rows in task order. The local processes
-are one persistent pool, reused by every call of this process that asks for the same
+runs every distinct task once and returns the rows in task order; :func:`run_journaled`
+is the resumable loop (rows journaled as they arrive, journaled keys not run again). The
+local processes are one persistent pool, reused by every call of this process that asks for the same
 number of workers (:func:`shutdown_pool` stops it; it also stops at exit). Workers run one
 BLAS thread (:func:`blas_threads`); a dead worker raises
 :class:`~smcone.errors.ExecutorError` (and the next call forks a fresh pool).
@@ -14,6 +15,7 @@ from __future__ import annotations
 import atexit
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import os
 import signal
 import sys
@@ -22,10 +24,11 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TextIO
 
 from ..errors import ExecutorError, MissingDependency
+from .tables import append_row, read_journal
 from .tasks import Task
 
-__all__ = ["run_tasks", "run_all", "Progress", "blas_threads", "openblas_libraries",
-           "check_dask", "shutdown_pool"]
+__all__ = ["run_tasks", "run_all", "run_journaled", "Journaled", "Progress", "blas_threads",
+           "openblas_libraries", "check_dask", "shutdown_pool"]
 
 
 # -- BLAS threads --------------------------------------------------------------------------
@@ -353,6 +356,80 @@ def run_all(fn: RowFn, tasks: Sequence[Task], *, workers: int | None = None,
         if bar is not None:
             bar.close()
     return [dict(done[t.identity]) for t in tasks]
+
+
+@dataclasses.dataclass(frozen=True)
+class Journaled:
+    """What :func:`run_journaled` did: every row by its ``key`` and the counts."""
+
+    rows: dict[str, dict[str, Any]]
+    n_run: int
+    n_resumed: int
+
+
+def run_journaled(fn: RowFn, tasks: Sequence[Any], journal: str | os.PathLike, *,
+                  resume: bool = False, workers: int | None = None, dask: str | None = None,
+                  cost: Callable[[Any], float] | None = None, progress: bool = False,
+                  stream: TextIO | None = None, label: str = "runs",
+                  on_row: Callable[[dict[str, Any]], None] | None = None) -> Journaled:
+    """Run the tasks whose ``key`` is not yet in the journal, journaling each row as it comes.
+
+    The resumable loop of ``smcone sweep`` and ``smcone study tradeoff``: with ``resume``
+    the journal's rows (a torn last line repaired, :func:`~smcone.jobs.read_journal`) are
+    kept and their tasks not run again; every new row is appended (flushed) the moment it
+    arrives, so an interruption loses only the runs in flight.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(task) -> row``; the row must carry the task's ``key``.
+    tasks : sequence
+        Tasks with a ``key`` attribute (unique per run).
+    journal : path
+        The ``rows.jsonl`` file (appended to; created when missing).
+    resume : bool
+        Keep the journal's rows; otherwise every task runs (the caller has emptied the
+        folder).
+    workers, dask
+        As for :func:`run_tasks`.
+    cost : callable, optional
+        Rough relative cost of a task: the costly ones start first.
+    progress, stream, label
+        A :class:`Progress` line over all tasks (resumed ones count as done).
+    on_row : callable, optional
+        Called with each new row after it is journaled (an exception it raises stops the
+        loop like Ctrl-C: the journal keeps the rows so far).
+
+    Returns
+    -------
+    Journaled
+    """
+    done: dict[str, dict[str, Any]] = {}
+    if resume:
+        for r in read_journal(journal, repair=True):
+            done[r["key"]] = r
+    n_resumed = sum(t.key in done for t in {t.key: t for t in tasks}.values())
+    todo = [t for t in tasks if t.key not in done]
+    if cost is not None:
+        todo.sort(key=lambda t: -cost(t))
+    bar: Progress | None = None
+    n_run = 0
+    try:
+        with open(journal, "a", encoding="utf-8") as fh, \
+                run_tasks(fn, todo, workers=workers, dask=dask) as it:
+            # after the pool has forked: tqdm starts a monitor thread
+            bar = Progress(len(tasks), n_resumed, progress, stream, label=label)
+            for _, row in it:
+                append_row(fh, row)
+                done[row["key"]] = row
+                n_run += 1
+                bar.update()
+                if on_row is not None:
+                    on_row(row)
+    finally:
+        if bar is not None:
+            bar.close()
+    return Journaled(rows=done, n_run=n_run, n_resumed=n_resumed)
 
 
 # -- progress ------------------------------------------------------------------------------

@@ -137,29 +137,12 @@ def run_tradeoff(scenario: str, out: str | os.PathLike = DEFAULT_OUT, *,
     _prepare(out, resume=resume, force=force, manifest=manifest)
     jobs.write_text(out / "study.json", json.dumps(manifest, indent=1) + "\n")
     journal = out / JOURNAL
-    done: dict[str, dict[str, Any]] = {}
-    if resume:
-        for r in jobs.read_journal(journal, repair=True):
-            done[r["key"]] = r
-    wanted = {t.key for t in tasks}
-    n_resumed = sum(k in done for k in wanted)
-    todo = sorted((t for t in tasks if t.key not in done), key=lambda t: -task_cost(t))
     if progress is None:
         progress = sys.stderr.isatty()
-    bar: jobs.Progress | None = None
-    n_run = 0
-    try:
-        with open(journal, "a", encoding="utf-8") as fh, \
-                jobs.run_tasks(task_row, todo, workers=workers, dask=dask) as it:
-            bar = jobs.Progress(len(tasks), n_resumed, progress, stream, label="tradeoff")
-            for _, row in it:
-                jobs.append_row(fh, row)
-                done[row["key"]] = row
-                n_run += 1
-                bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
+    ran = jobs.run_journaled(task_row, tasks, journal, resume=resume, workers=workers,
+                             dask=dask, cost=task_cost, progress=progress, stream=stream,
+                             label="tradeoff")
+    done, n_run, n_resumed = ran.rows, ran.n_run, ran.n_resumed
     rows = [dict(done[t.key]) for t in tasks]
     ratios: dict[tuple, float | None] = {}
     for t, r in zip(tasks, rows, strict=True):
