@@ -236,11 +236,11 @@ def outputs_share(repeat: int) -> dict[str, float]:
             "outputs_share": (w - b) / w}
 
 
-def planar_ratio(repeat: int) -> dict[str, float]:
-    """``quadrotor_mujoco``'s closed loop against bare ``mj_step``, same steps."""
+def _closed_and_bare(name: str, repeat: int):
+    """A MuJoCo scenario, its physics-step count and the best bare ``mj_step`` time."""
     from smcone.build import scenario_model
 
-    sc = scenario.load("quadrotor_mujoco")
+    sc = scenario.load(name)
     m = scenario_model(sc).model
     n_phys = round(sc["t_final"] / m.opt.timestep)
     d = mujoco.MjData(m)
@@ -251,7 +251,12 @@ def planar_ratio(repeat: int) -> dict[str, float]:
             mujoco.mj_step(m, d)
 
     el = best(lambda: run(sc), repeat)
-    el_bare = best(bare, repeat)
+    return sc, n_phys, el, best(bare, repeat)
+
+
+def planar_ratio(repeat: int) -> dict[str, float]:
+    """``quadrotor_mujoco``'s closed loop against bare ``mj_step``, same steps."""
+    sc, _, el, el_bare = _closed_and_bare("quadrotor_mujoco", repeat)
     with kernels.pure_path():
         el_pure = best(lambda: run(sc), repeat)
     return {"mujoco_ratio": el_bare / el, "mujoco_ratio_pure": el_bare / el_pure}
@@ -259,20 +264,7 @@ def planar_ratio(repeat: int) -> dict[str, float]:
 
 def sixdof_ratio(repeat: int) -> dict[str, float]:
     """The free-flying quadrotor's closed loop against bare ``mj_step``, same steps."""
-    from smcone.build import scenario_model
-
-    sc = scenario.load("quadrotor_6dof")
-    m = scenario_model(sc).model
-    n_phys = round(sc["t_final"] / m.opt.timestep)
-    d = mujoco.MjData(m)
-
-    def bare():
-        mujoco.mj_resetData(m, d)
-        for _ in range(n_phys):
-            mujoco.mj_step(m, d)
-
-    el = best(lambda: run(sc), repeat)
-    el_bare = best(bare, repeat)
+    _, n_phys, el, el_bare = _closed_and_bare("quadrotor_6dof", repeat)
     return {"mujoco_6dof_closed_loop_steps_per_s": n_phys / el,
             "mujoco_6dof_bare_steps_per_s": n_phys / el_bare,
             "mujoco_6dof_ratio": el_bare / el}
