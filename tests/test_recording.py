@@ -412,11 +412,19 @@ _LONG_RUN = textwrap.dedent("""
     def rss_mb():
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+    def hwm_mb():  # this process's own peak RSS (VmHWM: not inherited, unlike ru_maxrss)
+        with open("/proc/self/status") as f:
+            return next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM")) / 1024
     before = rss_mb()
+    try:  # reset VmHWM to the current RSS: make_result's own peak is not the writer's
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass  # then the peak may include make_result's (an over-estimate, never under)
     t0 = time.perf_counter()
     out = recording.write_recording(res, {out!r})
     dt = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = hwm_mb()
     print(json.dumps({{"seconds": dt, "growth_mb": peak - before, "before_mb": before,
                       "size_mb": out.stat().st_size / 2**20}}))
 """)
@@ -440,6 +448,14 @@ class TestScale:
         assert stats["size_mb"] < 100
         tab = _timed(read_rrd(tmp_path / "long.rrd")["/states/position"])
         assert len(tab) == 200_001
+
+    def test_memory_measure_is_the_writers_own(self, tmp_path):
+        # ru_maxrss survives fork + exec: a child of a 700 MB pytest process "peaked" at
+        # 700 MB before it ran a line (what failed CI at 541 MB). VmHWM is the child's own.
+        ballast = np.ones(int(700e6 / 8))
+        stats = _run_long(tmp_path, 2.0)
+        assert ballast.sum() > 0  # alive (and resident) while the child runs
+        assert stats["growth_mb"] < 100, stats
 
     def test_20s_time_share(self, tmp_path):
         res = make_result(t_final=20.0, n_triggers=500)
