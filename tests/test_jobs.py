@@ -125,3 +125,44 @@ def test_docstring_client_runs(tmp_path):
                                     strict=True)]
     text = jobs.write_csv(tmp_path / "rows.csv", rows, ["label", "n"]).read_text()
     assert text.splitlines()[0] == "label,n" and len(text.splitlines()) == 3
+
+
+_INHERIT = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from smcone import jobs, kernels
+from test_jobs import compile_row
+tasks = [jobs.Task("example3", ("t_final=0.5", "triggers.n=%d" % n)) for n in (10, 20, 30, 40)]
+with jobs.run_tasks(compile_row, tasks, workers=2) as it:
+    rows = [r for _, r in it]
+print(json.dumps({{"parent": kernels.compile_seconds(), "rows": rows}}))
+"""
+
+
+def compile_row(task) -> dict:
+    from smcone import kernels
+
+    before = kernels.compile_seconds()
+    jobs.run_task(task, summarize=False)
+    return {"before": before, "after": kernels.compile_seconds(), "path": kernels.path_name()}
+
+
+@pytest.mark.skipif(not __import__("smcone.kernels").kernels.AVAILABLE,
+                    reason="numba is not installed: no compiled path to inherit")
+def test_forked_workers_inherit_the_parents_compiled_kernels():
+    # A fresh parent runs the first task briefly before forking the pool, so the workers
+    # start with the compiled kernels loaded: none of them compiles or loads any itself.
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {k: v for k, v in os.environ.items() if k != "SMCONE_PURE"}
+    code = _INHERIT.format(tests=str(Path(__file__).parent))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True, env=env).stdout
+    res = json.loads(out.strip().splitlines()[-1])
+    assert res["parent"] > 0  # the parent's warm-up made the first calls
+    for row in res["rows"]:
+        assert row["path"].startswith("fast")
+        assert row["after"] == row["before"], row  # no first call in the worker

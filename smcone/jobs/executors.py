@@ -25,7 +25,7 @@ from typing import Any, TextIO
 
 from ..errors import ExecutorError, MissingDependency
 from .tables import append_row, read_journal
-from .tasks import Task
+from .tasks import Task, run_task
 
 __all__ = ["run_tasks", "run_all", "run_journaled", "Journaled", "Progress", "blas_threads",
            "openblas_libraries", "check_dask", "shutdown_pool"]
@@ -137,6 +137,39 @@ def _warm_imports(tasks: Sequence[Any]) -> None:
             mujoco = False
     if mujoco:
         from .. import sim_mujoco  # noqa: F401
+    _warm_kernels(runs[0])
+
+
+#: the horizon of the parent's warm-up run, in control periods
+WARM_PERIODS = 20
+
+
+def _warm_kernels(task: Task) -> None:
+    """On the compiled path, run ``task`` for :data:`WARM_PERIODS` periods in this process.
+
+    numba compiles (or loads from its cache) a kernel on its first call, in each process:
+    ~1-4 s a process, more than a 20 s run of Example 3 takes compiled. Called here, once,
+    before the pool forks, the forked workers inherit the compiled code instead of each
+    paying for it. (A forkserver worker starts afresh and still loads it itself.) A task
+    that fails here fails again, with its row, in the worker.
+    """
+    from .. import kernels
+
+    if not kernels.ENABLED:
+        return
+    import warnings
+
+    from ..scenario import load
+
+    try:
+        sc = load(task.scenario, task.overrides)
+        short = min(float(sc["t_final"]), WARM_PERIODS * float(sc["dt"]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run_task(Task(task.scenario, (*task.overrides, f"t_final={short!r}"),
+                          task.simulator), summarize=False)
+    except Exception:  # noqa: BLE001 - the task's own row reports it
+        return
 
 
 # -- executors -----------------------------------------------------------------------------
