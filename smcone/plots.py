@@ -49,8 +49,8 @@ from .result import SimResult, Status
 
 __all__ = [
     "plot_states", "plot_sliding", "plot_inter_event", "plot_phase_plane", "plot_comparison",
-    "save_figures", "state_label", "style_axes", "RULE_COLORS", "RULE_LABELS", "DPI",
-    "RUG_MAX_TICKS", "format_seconds", "time_axis", "PLOT_MAX",
+    "save_figures", "figure_names", "state_label", "style_axes", "RULE_COLORS", "RULE_LABELS",
+    "DPI", "RUG_MAX_TICKS", "format_seconds", "time_axis", "PLOT_MAX",
 ]
 
 #: Resolution of the PNGs written by :func:`save_figures`, dots per inch.
@@ -1039,8 +1039,17 @@ def _write_png(fig: Figure, path: Path) -> Path:
     return path
 
 
+def figure_names(result: SimResult, surfaces=None) -> list[str]:
+    """The files :func:`save_figures` writes for ``result``, in its order."""
+    names = ["states.png", "sliding.png", "inter_event.png"]
+    if surfaces is not None and np.ndim(result.x) == 2 and np.shape(result.x)[1] == 2:
+        names.append("phase_plane.png")
+    return names
+
+
 def save_figures(result: SimResult, out_dir: str | os.PathLike, surfaces=None, *,
-                 keep: dict[str, Figure] | None = None) -> list[Path]:
+                 keep: dict[str, Figure] | None = None,
+                 only: Sequence[str] | None = None) -> list[Path]:
     """Write the figures of one run as PNGs at :data:`DPI` dots per inch.
 
     Files: ``states.png``, ``sliding.png``, ``inter_event.png`` and, for a plant with
@@ -1058,6 +1067,8 @@ def save_figures(result: SimResult, out_dir: str | os.PathLike, surfaces=None, *
     keep : dict, optional
         If given, each figure is also stored in it under its file name, as it was saved
         (for tests that read the plotted data back from the axes).
+    only : sequence of str, optional
+        Write only these of :func:`figure_names` (to share the work between processes).
 
     Returns
     -------
@@ -1066,12 +1077,19 @@ def save_figures(result: SimResult, out_dir: str | os.PathLike, surfaces=None, *
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [("states.png", plot_states), ("sliding.png", plot_sliding),
-            ("inter_event.png", plot_inter_event)]
-    if surfaces is not None and np.ndim(result.x) == 2 and np.shape(result.x)[1] == 2:
-        jobs.append(("phase_plane.png", lambda r: plot_phase_plane(r, surfaces)))
+    makers = {"states.png": plot_states, "sliding.png": plot_sliding,
+              "inter_event.png": plot_inter_event,
+              "phase_plane.png": lambda r: plot_phase_plane(r, surfaces)}
+    names = figure_names(result, surfaces)
+    if only is not None:
+        unknown = sorted(set(only) - set(names))
+        if unknown:
+            raise ValueError(f"save_figures: only= names {unknown} are not among this "
+                             f"run's figures {names}")
+        names = [n for n in names if n in only]
     written = []
-    for name, make in jobs:
+    for name in names:
+        make = makers[name]
         fig = make(result)
         if keep is not None:
             keep[name] = fig

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from . import forked
 from .build import Setup, scenario_extras
 from .jobs import run_scenario
 from .outputs import staged_dir, write_json, write_text, write_trajectory
@@ -70,13 +71,42 @@ def write_result(result: SimResult, su: Setup, summary: dict[str, Any], out: Pat
     if xml is not None:
         files.append(write_text(out / "model.xml", xml))
     files.append(write_json(out / "scenario.json", sc.as_nested()))
-    if figures:
-        from .plots import save_figures
+    if not figures:
+        if rrd or spawn:
+            _record(result, sc, summary, out, files, rrd=rrd, spawn=spawn)
+        return files
+    from .plots import figure_names, save_figures
+
+    def draw(names) -> list[Path]:
         with np.errstate(over="ignore", invalid="ignore"):
-            files += save_figures(result, out, surfaces=su.surfaces)
-    if rrd or spawn:
-        _record(result, sc, summary, out, files, rrd=rrd, spawn=spawn)
+            return save_figures(result, out, surfaces=su.surfaces, only=names)
+
+    names = figure_names(result, su.surfaces)
+    if not (rrd or spawn) or not forked.available():
+        files += draw(names)
+        if rrd or spawn:
+            _record(result, sc, summary, out, files, rrd=rrd, spawn=spawn)
+        return files
+    # Two CPUs: a forked child draws the two biggest figures while this process writes
+    # the recording and draws the rest (the same files, bytes for bytes; forked.py).
+    ahead = [n for n in names if n in FORKED_FIGURES]
+    child = forked.start(lambda: draw(ahead), what=f"the figures {', '.join(ahead)}")
+    try:
+        rec: list[Path] = []
+        _record(result, sc, summary, out, rec, rrd=rrd, spawn=spawn)
+        here = draw([n for n in names if n not in ahead])
+        child.join()
+    except BaseException:
+        child.kill()
+        raise
+    by_name = {p.name: p for p in here}
+    files += [by_name.get(n, out / n) for n in names] + rec
     return files
+
+
+#: the figures drawn in the forked child when the outputs are shared between two CPUs
+#: (together about as long as the recording, with rerun's import, and the other figures)
+FORKED_FIGURES = ("states.png", "sliding.png")
 
 
 def _record(result: SimResult, sc: Scenario, summary: dict, out: Path,
