@@ -19,7 +19,6 @@ import decimal
 import math
 
 import numpy as np
-import scipy.signal
 
 from .errors import SurfaceError
 from .plant import LinearPlant
@@ -206,6 +205,8 @@ def design_surfaces(plant: LinearPlant, poles: np.ndarray, *, spread: float = 0.
         if n == 2:
             # A11 - A12 k = p  ->  k = (A11 - p) / A12
             return np.array([(rf.A11[0, 0] - p[0].real) / rf.A12[0, 0]])
+        import scipy.signal  # here: importing scipy.signal costs ~1 s (stats, interpolate)
+
         res = scipy.signal.place_poles(rf.A11, rf.A12, p)
         return np.asarray(res.gain_matrix).reshape(-1)
 

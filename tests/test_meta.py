@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 import pkgutil
 import subprocess
 import sys
@@ -39,6 +40,18 @@ def test_core_modules_never_import_rerun_or_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "", f"core modules pulled in {out}"
+
+
+def test_a_run_does_not_import_scipy_signal():
+    # scipy.signal pulls in scipy.stats, interpolate and ndimage: ~1 s of every process
+    # (3 s under load); only pole placement (design, surfaces from poles) needs it.
+    code = ("import sys, warnings\nwarnings.simplefilter('ignore')\n"
+            "import smcone\nfrom smcone import runner, sim_mujoco\n"
+            "smcone.simulate(smcone.load('example3', t_final=0.01))\n"
+            "print('scipy.signal' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "SMCONE_PURE": "1"}).stdout.strip()
+    assert out == "False"
 
 
 def test_package_import_is_light():
