@@ -35,10 +35,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["ENABLED", "AVAILABLE", "helper", "kernel", "path_name", "cache_dir",
+__all__ = ["ENABLED", "AVAILABLE", "helper", "kernel", "on_setup", "path_name", "cache_dir",
            "compile_seconds", "pure_requested", "set_enabled", "pure_path"]
 
 _HELPERS: list[tuple[Callable, dict]] = []
+_HOOKS: list[Callable] = []  # on_setup functions: called with the numba module at set-up
 _KERNELS: list[Kernel] = []
 _MODULES: set[str] = set()  # files of the modules that hold kernels or helpers
 
@@ -119,6 +120,20 @@ def helper(fn: Callable | None = None, *, inline: bool = False):
     return fn
 
 
+def on_setup(fn: Callable) -> Callable:
+    """Call ``fn(numba)`` once numba is set up (now, if it already is); returns ``fn``.
+
+    For the numba extensions a module needs (an ``overload`` or ``intrinsic``: e.g. the
+    call of MuJoCo's C ``mj_step`` in :mod:`smcone.mujoco_kernels`), defined without
+    importing numba on the pure path. The module's file joins the cache hash.
+    """
+    _HOOKS.append(fn)
+    _register_module(fn)
+    if _numba is not None:
+        fn(_numba)
+    return fn
+
+
 def cache_dir() -> Path:
     """Folder of numba's on-disk cache for smcone's kernels.
 
@@ -156,6 +171,8 @@ def _setup_numba():
 
         for fn, opts in _HELPERS:
             _register_jitable(numba, fn, opts)
+        for fn in _HOOKS:
+            fn(numba)
         _numba = numba
     return _numba
 

@@ -43,6 +43,7 @@ import math
 import mujoco
 import numpy as np
 
+from . import kernels
 from .disturbances import Disturbance
 from .errors import ModelError
 from .mujoco_model import QuadrotorParams, discrete_to_continuous
@@ -54,6 +55,10 @@ __all__ = ["Vehicle", "OtherAxesGains", "Quad6DofLoop", "simulate_6dof", "linear
            "Linearization6", "euler_zyx", "quat_zyx"]
 
 _TOL = 1e-9
+#: return codes of :func:`smcone.mujoco_kernels.sixdof_periods` -> Status (the Python
+#: loop's statuses: a trigger cap, like the Zeno guard, stops it as ZENO)
+_SIXDOF_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
+                 3: Status.ZENO, 12: Status.CRASHED, 13: Status.FLIPPED}
 
 
 def euler_zyx(q: np.ndarray) -> tuple[float, float, float]:
@@ -341,6 +346,7 @@ class Vehicle:
 # (lists in the pure-Python loop; every argument is a number, an index or a 1-D sequence,
 # so a compiler can take them as they are)
 
+@kernels.helper
 def body_state(q, v, act, a: int, b: int, prow, actadr, poff: float
                ) -> tuple[float, float, float, float, float, float, float, float, float, float]:
     """The paper's state and the attitude from ``qpos``, ``qvel``, ``act`` (module notes).
@@ -379,6 +385,7 @@ def body_state(q, v, act, a: int, b: int, prow, actadr, poff: float
             rzz, c, s)
 
 
+@kernels.helper
 def other_axes_ctrl(q, v, t: float, roll: float, yaw: float, c: float, s: float, rzz: float,
                     a: int, b: int, k, mix, out) -> None:
     """Rotor commands of the altitude, lateral/roll and yaw loops (module notes).
@@ -547,6 +554,7 @@ class Quad6DofLoop:
         self.data = mujoco.MjData(model)
         self.status: Status | None = None
         self.status_time = math.nan
+        self.compute_path = "pure"
 
     _CHUNK = 4096   # control periods per vectorised disturbance evaluation
     _BLOCK = 1024   # recorded rows gathered as lists before one copy into the record
@@ -557,20 +565,97 @@ class Quad6DofLoop:
         Per control period: :func:`body_state`, the controller, :func:`other_axes_ctrl`,
         then ``n_sub`` physics steps with the pitch input ``u + d`` at each step's
         midpoint (one ``mj_step(nstep=n_sub)`` where ``d`` is constant over the period).
-        Everything in the loop is a Python float; only the rotors with a pitch input are
+        On the fast path (:mod:`smcone.kernels`) the periods run compiled, a chunk at a
+        time (:func:`smcone.mujoco_kernels.sixdof_periods`); else the Python loop below,
+        where everything is a Python float and only the rotors with a pitch input are
         rewritten between physics steps (the others' command is the same all period).
         """
-        m, d, veh, ctrl, g = self.model, self.data, self.vehicle, self.controller, self.gains
-        mujoco.mj_resetData(m, d)
-        veh.set_state(d, self.x0, z=self.z0, y=self.y0, roll=self.roll0, yaw=self.yaw0)
-        n, every, dt, h, n_sub = self.n_steps, self.record_every, self.control_dt, self.h, \
-            self.n_sub
-        nr, nq, nv, na = len(veh.rotors), m.nq, m.nv, m.na
+        self.compute_path = "pure"
+        if kernels.ENABLED:
+            from .mujoco_kernels import fast_plan
+
+            plan, self.compute_path = fast_plan(self.controller)
+            if plan is not None:
+                out = self._run_fast(plan)
+                if out is not None:
+                    return out
+                self.compute_path = "pure"
+        return self._run_py()
+
+    def _start(self):
+        """Reset the data to the initial state; the empty record and its column offsets."""
+        m, veh = self.model, self.vehicle
+        mujoco.mj_resetData(m, self.data)
+        veh.set_state(self.data, self.x0, z=self.z0, y=self.y0, roll=self.roll0,
+                      yaw=self.yaw0)
         # one record row: t, x (5), u, d, roll, pitch, yaw, saturated, qpos, qvel, act, and
         # the other loops' rotor commands (the pitch input is added after the loop)
         c_q = 12
-        c_v, c_a, c_c = c_q + nq, c_q + nq + nv, c_q + nq + nv + na
-        REC = np.empty((n // every + 2, c_c + nr))
+        c_c = c_q + m.nq + m.nv + m.na
+        return np.empty((self.n_steps // self.record_every + 2, c_c + len(veh.rotors))), c_q
+
+    def _disturbance(self, k: int, sub_mid: np.ndarray) -> np.ndarray:
+        """``d`` at the physics-step midpoints of periods ``k .. k + _CHUNK - 1`` (to
+        ``n_steps``), shape (periods, n_sub)."""
+        ks = np.arange(k, min(k + self._CHUNK, self.n_steps))
+        return np.asarray(self.disturbance(ks[:, None] * self.control_dt + sub_mid[None, :]),
+                          dtype=float)
+
+    def _run_fast(self, plan) -> SimResult | None:
+        """The compiled loop; None (nothing run) when the body is outside its limits at
+        ``t = 0``, which the Python loop judges without resetting the controller."""
+        from . import compiled
+        from .mujoco_kernels import RUNNING, mj_step_address, sixdof_periods
+
+        m, d, veh, ctrl, g = self.model, self.data, self.vehicle, self.controller, self.gains
+        REC, c_q = self._start()
+        a, b = veh.qadr, veh.vadr
+        prow, actadr = veh.pitch_row.copy(), np.array(veh.actadr, dtype=np.int64)
+        x1, x2, th, x4, x5, _, _, rzz, _, _ = body_state(
+            d.qpos.tolist(), d.qvel.tolist(), d.act.tolist(), a, b, prow.tolist(),
+            list(veh.actadr), veh.pitch_offset)
+        lim2 = self.divergence_norm ** 2
+        if not (x1 * x1 + x2 * x2 + th * th + x4 * x4 + x5 * x5 <= lim2 and rzz > 0.0
+                and d.qpos[a + 2] >= self.floor):
+            return None
+        ctrl.reset(0.0, np.array([x1, x2, th, x4, x5]))
+        n, dt = self.n_steps, self.control_dt
+        cap = min(ctrl.max_triggers + 1, n + 1) + 1
+        state, log = compiled.state_from(ctrl, plan, cap + len(ctrl.log))
+        limited = bool(np.any(np.isfinite(veh.ctrl_low)) or np.any(np.isfinite(veh.ctrl_high)))
+        ia = np.array([a, b, self.n_sub, self.record_every, n, int(limited), c_q],
+                      dtype=np.int64)
+        cf = np.array([veh.pitch_offset, lim2, self.floor, dt])
+        kc = veh.loop_constants(g, z_ref=self.z0, yaw0=self.yaw0, yaw_rate=self.yaw_rate)
+        d_ctrl = np.asarray(self.disturbance(np.arange(n + 1) * dt), dtype=float)
+        sub_mid = (np.arange(self.n_sub) + 0.5) * self.h
+        rot = np.array(veh.rotors, dtype=np.int64)
+        mix = np.ascontiguousarray(veh.mixer, dtype=float)
+        base, io = np.zeros(len(veh.rotors)), np.zeros(2, dtype=np.int64)
+        fn, ma, da = mj_step_address(), m._address, d._address
+        k, chunk = 0, self._CHUNK
+        while True:
+            ds = self._disturbance(k, sub_mid)
+            k, code = sixdof_periods(fn, ma, da, k, min(k + chunk, n + 1), 0, k, d.qpos,
+                                     d.qvel, d.act, d.ctrl, ia, rot, actadr, prow,
+                                     veh.pitch_input, mix, kc, veh.ctrl_low, veh.ctrl_high,
+                                     cf, d_ctrl, ds, np.all(ds == ds[:, :1], axis=1), REC,
+                                     base, plan.arrays, state, log, io)
+            k = int(k)
+            if code != RUNNING:
+                break
+        compiled.sync_controller(ctrl, plan, state, log)
+        self.status = _SIXDOF_CODES[int(code)]
+        self.status_time = k * dt
+        return self._result(REC[:int(io[0])], int(io[1]), c_q)
+
+    def _run_py(self) -> SimResult:
+        """The Python loop (every controller; ``SMCONE_PURE=1``)."""
+        m, d, veh, ctrl, g = self.model, self.data, self.vehicle, self.controller, self.gains
+        REC, c_q = self._start()
+        n, every, dt, h, n_sub = self.n_steps, self.record_every, self.control_dt, self.h, \
+            self.n_sub
+        nr = len(veh.rotors)
         rows: list[list[float]] = []
         i = 0
         qpos, qvel, act, uc = d.qpos, d.qvel, d.act, d.ctrl
@@ -659,7 +744,13 @@ class Quad6DofLoop:
         if rows:
             REC[i:i + len(rows)] = rows
             i += len(rows)
-        REC = REC[:i]
+        return self._result(REC[:i], n_sat, c_q)
+
+    def _result(self, REC: np.ndarray, n_sat: int, c_q: int) -> SimResult:
+        """The :class:`SimResult` from the record rows (either loop)."""
+        m, veh, ctrl, g = self.model, self.vehicle, self.controller, self.gains
+        a, actadr = veh.qadr, list(veh.actadr)
+        c_v, c_a, c_c = c_q + m.nq, c_q + m.nq + m.nv, c_q + m.nq + m.nv + m.na
         T, X, U, Dd = REC[:, 0], REC[:, 1:6], REC[:, 6], REC[:, 7]
         EUL, SAT = REC[:, 8:11], REC[:, 11] > 0.5
         Q, V, ACT = REC[:, c_q:c_v], REC[:, c_v:c_a], REC[:, c_a:c_c]
@@ -673,17 +764,18 @@ class Quad6DofLoop:
             "y": (-np.sin(EUL[:, 2]) * Q[:, a] + np.cos(EUL[:, 2]) * Q[:, a + 1]),
             "rotor_thrust": ACT[:, actadr] * p.K_m,
             "saturated": SAT, "saturated_periods": int(n_sat),
-            "model_path": self.model_path, "timestep": h, "n_sub": n_sub,
+            "model_path": self.model_path, "timestep": self.h, "n_sub": self.n_sub,
             "integrator": mujoco.mjtIntegrator(int(m.opt.integrator)).name,
             "z_ref": self.z0, "yaw_rate": self.yaw_rate, "other_axes_gains": g,
-            "params": p, "record_every": every, "rotor_names": veh.rotor_names,
-            "vehicle": "6dof",
+            "params": p, "record_every": self.record_every, "rotor_names": veh.rotor_names,
+            "vehicle": "6dof", "compute_path": self.compute_path,
         }
         return SimResult.from_run(
             t=T.copy(), x=X.copy(), u=U.copy(), d=Dd.copy(),
             surfaces=ctrl.strategy.surfaces, log=ctrl.log, status=self.status,
             status_time=self.status_time, simulator="mujoco", strategy=ctrl.strategy.name,
-            dt=dt * every, delta=ctrl.strategy.delta, state_names=STATE_NAMES, extras=extras)
+            dt=self.control_dt * self.record_every, delta=ctrl.strategy.delta,
+            state_names=STATE_NAMES, extras=extras)
 
 
 def simulate_6dof(controller: Controller, disturbance: Disturbance, x0: np.ndarray, *,

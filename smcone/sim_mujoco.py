@@ -27,6 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from . import kernels
 from .disturbances import Disturbance
 from .mujoco_model import DEFAULT_MODEL_PATH, AltitudeGains, PitchAxis, QuadrotorParams, load_model
 from .plant import QUADROTOR_STATES
@@ -34,7 +35,8 @@ from .result import SimResult, Status, check_record_size, horizon_steps, stop_me
 from .strategy import Controller
 
 __all__ = ["MujocoLoop", "check_loop_inputs", "simulate_mujoco", "control_substeps",
-           "STATE_NAMES", "BodyLimits", "judge_body", "record_row_bytes"]
+           "STATE_NAMES", "BodyLimits", "judge_body", "body_code", "planar_collective",
+           "BODY_CODES", "record_row_bytes"]
 
 #: Names of the paper's states, in order.
 STATE_NAMES = QUADROTOR_STATES
@@ -89,20 +91,56 @@ def judge_body(*, z: float, tilt: float, body_norm: float, limits: BodyLimits,
         checked in that order, with a message naming the value and the time; None while
         the body is within all limits.
     """
-    if not (math.isfinite(body_norm) and math.isfinite(z) and math.isfinite(tilt)):
+    code = body_code(z, tilt, body_norm, limits.floor, limits.max_tilt,
+                     limits.divergence_norm, contact)
+    if code == 0:
+        return None
+    if code == 1 and not (math.isfinite(body_norm) and math.isfinite(z)
+                          and math.isfinite(tilt)):
         return Status.DIVERGED, f"the body's state became non-finite at t = {t:.6g} s"
-    if contact or z < limits.floor:
+    if code == 2:
         what = "touched the ground" if contact else \
             f"went below the floor (z = {z:.4g} m < {limits.floor:g} m)"
         return Status.CRASHED, f"the body {what} at t = {t:.6g} s"
-    if abs(tilt) > limits.max_tilt:
+    if code == 3:
         return Status.FLIPPED, (f"|pitch| = {abs(tilt):.4g} rad exceeded {limits.max_tilt:.4g} "
                                 f"rad (the state map's validity) at t = {t:.6g} s")
-    if body_norm > limits.divergence_norm:
-        return Status.DIVERGED, (f"the body's deviation norm {body_norm:.3g} exceeded "
-                                 f"{limits.divergence_norm:.3g} (guards.divergence_norm) "
-                                 f"at t = {t:.6g} s")
-    return None
+    return Status.DIVERGED, (f"the body's deviation norm {body_norm:.3g} exceeded "
+                             f"{limits.divergence_norm:.3g} (guards.divergence_norm) "
+                             f"at t = {t:.6g} s")
+
+
+#: :func:`body_code` -> Status
+BODY_CODES = {1: Status.DIVERGED, 2: Status.CRASHED, 3: Status.FLIPPED}
+
+
+@kernels.helper
+def body_code(z: float, tilt: float, body_norm: float, floor: float, max_tilt: float,
+              divergence_norm: float, contact: bool) -> int:
+    """The decision of :func:`judge_body` as a number (compiled loops call it): 0 within
+    all limits, 1 diverged (non-finite or ``body_norm > divergence_norm``), 2 crashed,
+    3 flipped (:data:`BODY_CODES`), checked in :func:`judge_body`'s order."""
+    if not (math.isfinite(body_norm) and math.isfinite(z) and math.isfinite(tilt)):
+        return 1
+    if contact or z < floor:
+        return 2
+    if abs(tilt) > max_tilt:
+        return 3
+    if body_norm > divergence_norm:
+        return 1
+    return 0
+
+
+@kernels.helper
+def planar_collective(k_coll: float, grav: float, kp: float, kd: float, cos_min: float,
+                      z_ref: float, z: float, vz: float, pitch: float) -> float:
+    """The altitude loop's collective activation on the pitch rig (the loops' copy of
+    :meth:`~smcone.mujoco_model.PitchAxis.collective`, ``k_coll = m / (2 K_m)``):
+    ``k_coll (g + k_p (z_ref - z) - k_d ż) / max(cos θ, cos_min)``."""
+    c = math.cos(pitch)
+    if c < cos_min:
+        c = cos_min
+    return k_coll * (grav + kp * (z_ref - z) - kd * vz) / c
 
 
 def record_row_bytes(model: mujoco.MjModel) -> int:
@@ -246,6 +284,8 @@ class MujocoLoop:
         self.status: Status | None = None
         self.status_time = math.nan
         self.message = ""
+        self.compute_path = "pure"
+        self._one = False  # step(): one control period per kernel call on the fast path
         self._gen = self._loop()
 
     # -- driving --------------------------------------------------------------------------
@@ -253,16 +293,108 @@ class MujocoLoop:
         """Advance one control period; return False once the run has ended."""
         if self.status is not None:
             return False
+        self._one = True
         next(self._gen, None)
         return self.status is None
 
     def run(self) -> SimResult:
         """Run to the end (or the stop) and return the result."""
+        self._one = False
         for _ in self._gen:
             pass
         return self.result()
 
     def _loop(self):
+        """The run, yielding after each control period (the Python loop) or each kernel
+        call (the compiled one: a chunk of periods, one period under :meth:`step`)."""
+        if kernels.ENABLED:
+            from .mujoco_kernels import fast_plan
+
+            plan, self.compute_path = fast_plan(self.controller)
+            if plan is not None:
+                yield from self._fast_loop(plan)
+                return
+        yield from self._py_loop()
+
+    def _chunk_disturbance(self, k: int, sub_mid: np.ndarray):
+        """The disturbances at the physics-step midpoints of periods ``k .. k + _CHUNK - 1``
+        (to ``n_steps``), as the Python loop evaluates them: ``(ds, dconst, ts, tconst)``
+        (``ts``, ``tconst`` None without a torque disturbance)."""
+        ks = np.arange(k, min(k + self._CHUNK, self.n_steps))
+        tk = ks[:, None] * self.control_dt + sub_mid[None, :]
+        ds = np.asarray(self.disturbance(tk), dtype=float)
+        ts = tconst = None
+        if self.torque_disturbance is not None:
+            ts = np.asarray(self.torque_disturbance(tk), dtype=float)
+            tconst = np.all(ts == ts[:, :1], axis=1)
+        return ds, np.all(ds == ds[:, :1], axis=1), ts, tconst
+
+    def _fast_loop(self, plan):
+        """The compiled loop (:func:`smcone.mujoco_kernels.planar_periods`), from the same
+        initial state; the controller is reset here, in Python, and written back after
+        every kernel call (:func:`smcone.compiled.sync_controller`)."""
+        from . import compiled
+        from .mujoco_kernels import RUNNING, mj_step_address, planar_periods, planar_read
+
+        m, d, axis, ctrl = self.model, self.data, self.axis, self.controller
+        mujoco.mj_resetData(m, d)
+        axis.set_state(d, self.x0, z=self.z0)
+        p, g, lim = axis.params, self.gains, self.limits
+        ia = np.array([axis.qadr_x, axis.qadr_z, axis.qadr_pitch, axis.vadr_x, axis.vadr_z,
+                       axis.vadr_pitch, axis.actadr_rear, axis.actadr_front, axis.act_rear,
+                       axis.act_front, self.n_sub, self.record_every, self.n_steps,
+                       int(self.torque_disturbance is not None)], dtype=np.int64)
+        cf = np.array([p.mass / (2.0 * p.K_m), p.g, g.kp, g.kd, g.cos_min, self.z0,
+                       self.divergence_norm ** 2, lim.floor, lim.max_tilt,
+                       self.divergence_norm, self.control_dt])
+        x = np.empty(5)
+        if not planar_read(d.qpos, d.qvel, d.act, ia, cf, x)[0]:
+            # the body is outside its limits at t = 0: the Python loop judges it, without
+            # resetting the controller (as it does)
+            self.compute_path = "pure"
+            yield from self._py_loop()
+            return
+        ctrl.reset(0.0, x)
+        cap = min(ctrl.max_triggers + 1, self.n_steps + 1) + 1
+        state, log = compiled.state_from(ctrl, plan, cap + len(ctrl.log))
+        tau_ctrl = self._tau_ctrl if self._tau_ctrl is not None else np.zeros(0)
+        R = (self._t, self._x, self._u, self._d, self._qpos, self._qvel, self._act,
+             self._coll, self._tau if self._tau is not None else np.zeros(0))
+        sub_mid = (np.arange(self.n_sub) + 0.5) * self.h
+        no_ts, no_tc = np.zeros((0, self.n_sub)), np.zeros(0, dtype=np.bool_)
+        io, fo = np.zeros(1, dtype=np.int64), np.zeros(3)
+        fn, ma, da = mj_step_address(), m._address, d._address
+        k, c0, chunk, ds = 0, -1, self._CHUNK, None
+        while True:
+            if k // chunk * chunk != c0:
+                c0 = k // chunk * chunk
+                ds, dconst, ts, tconst = self._chunk_disturbance(c0, sub_mid)
+                if ts is None:
+                    ts, tconst = no_ts, no_tc
+            k_end = k + 1 if self._one else min(c0 + chunk, self.n_steps + 1)
+            k, code = planar_periods(fn, ma, da, k, k_end, 0, c0, d.qpos, d.qvel, d.act,
+                                     d.ctrl, d.qfrc_applied, ia, cf, self._d_ctrl, tau_ctrl,
+                                     ds, dconst, ts, tconst, R, plan.arrays, state, log, io,
+                                     fo)
+            compiled.sync_controller(ctrl, plan, state, log)
+            self._n_rec = int(io[0])
+            k = int(k)
+            if code != RUNNING:
+                t = k * self.control_dt
+                if code >= 10:
+                    self.status, self.message = judge_body(
+                        z=float(fo[0]), tilt=float(fo[1]), body_norm=math.sqrt(fo[2]),
+                        limits=lim, t=t)
+                else:
+                    self.status = compiled.STATUS_CODES[int(code)]
+                    if self.status is not Status.COMPLETE:
+                        self.message = stop_message(self.status, t,
+                                                    n_triggers=ctrl.max_triggers)
+                self.status_time = t
+                return
+            yield k - 1
+
+    def _py_loop(self):
         # Hot loop: everything local. The state read and the altitude law are inlined
         # copies of PitchAxis.state / PitchAxis.collective / PitchAxis.apply (checked
         # against them in tests/test_mujoco_loop.py); they cost ~1 us of the ~2 us per
@@ -277,7 +409,7 @@ class MujocoLoop:
         p, g = axis.params, self.gains
         k_coll = p.mass / (2.0 * p.K_m)
         grav, kp, kd, cos_min, z_ref = p.g, g.kp, g.kd, g.cos_min, self.z0
-        mj_step, cos, isfinite = mujoco.mj_step, math.cos, math.isfinite
+        mj_step, isfinite, collective = mujoco.mj_step, math.isfinite, planar_collective
         n_sub, dt = self.n_sub, self.control_dt
         d_ctrl, dist, h, chunk = self._d_ctrl, self.disturbance, self.h, self._CHUNK
         sub_mid = (np.arange(n_sub) + 0.5) * h
@@ -303,8 +435,9 @@ class MujocoLoop:
             status = None
             # the whole body (judge_body; this test is its fast negation, NaN included)
             if not (n2 <= lim2 and zb >= floor and -tilt_max <= x3 <= tilt_max):
-                status, message = judge(z=zb, tilt=x3, body_norm=math.sqrt(n2),
-                                        limits=limits, t=t)
+                j = judge(z=zb, tilt=x3, body_norm=math.sqrt(n2), limits=limits, t=t)
+                if j is not None:  # None: sqrt(n2) rounded to the bound exactly
+                    status, message = j
                 u = ctrl.u
             else:
                 u = ctrl.reset(t, x) if k == 0 else ctrl.step(t, x)
@@ -316,10 +449,7 @@ class MujocoLoop:
                     status = Status.COMPLETE
                 if status is not None and status is not Status.COMPLETE:
                     message = stop_message(status, t, n_triggers=ctrl.max_triggers)
-            c = cos(x3)
-            if c < cos_min:
-                c = cos_min
-            a_c = k_coll * (grav + kp * (z_ref - qpos[iqz]) - kd * qvel[ivz]) / c
+            a_c = collective(k_coll, grav, kp, kd, cos_min, z_ref, zb, vz, x3)
             if k % every == 0 or status is not None:
                 T[i] = t
                 X[i] = x
@@ -391,7 +521,7 @@ class MujocoLoop:
             "integrator": mujoco.mjtIntegrator(int(self.model.opt.integrator)).name,
             "z_ref": self.z0, "altitude_gains": self.gains,
             "params": self.axis.params, "record_every": self.record_every,
-            "compute_path": "pure",  # the MuJoCo loop's glue is not compiled (docs/fast.md)
+            "compute_path": self.compute_path,
         }
         if self._tau is not None:
             extras["torque_disturbance"] = self._tau[:n].copy()

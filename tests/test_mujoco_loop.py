@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from smcone import kernels
 from smcone.disturbances import Sinusoid, Step, Zero
 from smcone.mujoco_model import AltitudeGains, PitchAxis, QuadrotorParams, load_model
 from smcone.plant import LinearPlant
@@ -237,7 +238,11 @@ def test_matched_injection_is_u_plus_d_at_each_physics_step_midpoint(dist, monke
     ax = PitchAxis(load_model())
     icr, icf = ax.act_rear, ax.act_front
     monkeypatch.setattr(mujoco, "mj_step", spy)
-    r = simulate_mujoco(controller("band", MILD), dist, X_SMALL, t_final=0.03)
+    # The spy sees the Python loop's calls: the compiled loop calls the C mj_step itself
+    # (smcone.mujoco_kernels); it is held to this loop, bit for bit, on the same two
+    # disturbances by tests/test_fast_mujoco.py::test_per_step_and_nstep_disturbances.
+    with kernels.pure_path():
+        r = simulate_mujoco(controller("band", MILD), dist, X_SMALL, t_final=0.03)
     monkeypatch.undo()
     h, n_sub = r.extras["timestep"], r.extras["n_sub"]
     steps = [(t0 + j * h, (cr - cf) / 2) for t0, ns, cr, cf in calls for j in range(ns)]
