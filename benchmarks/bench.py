@@ -40,6 +40,7 @@ sweep_speedup_2_workers_t2   the same at t_final 2 s (runs of ~25 ms)
 sweep_speedup_2_workers_cold[_t2]  the same with a fresh pool for every repeat
                              (jobs.shutdown_pool() before each): what one CLI sweep gets
 mujoco_ratio_pure            mujoco_ratio on the pure path (SMCONE_PURE), same run
+mujoco_6dof_ratio_pure       mujoco_6dof_ratio on the pure path, same run
 fast_compile_seconds         compiling every kernel the benchmark runs, from an empty cache
                              (a fresh process: first calls minus the same calls warm); never
                              inside a rate
@@ -182,6 +183,7 @@ def calls():
     for sim in ("fixed", "exact"):
         run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
     run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
+    run(scenario.load("quadrotor_6dof", ["t_final=0.05"]))
 t0 = time.perf_counter(); calls(); first = time.perf_counter() - t0
 t0 = time.perf_counter(); calls(); warm = time.perf_counter() - t0
 print(first - warm)
@@ -193,6 +195,7 @@ def warm_up() -> None:
     for sim in ("fixed", "exact"):
         run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
     run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
+    run(scenario.load("quadrotor_6dof", ["t_final=0.05"]))
 
 
 def compile_cost() -> dict[str, float]:
@@ -264,10 +267,12 @@ def planar_ratio(repeat: int) -> dict[str, float]:
 
 def sixdof_ratio(repeat: int) -> dict[str, float]:
     """The free-flying quadrotor's closed loop against bare ``mj_step``, same steps."""
-    _, n_phys, el, el_bare = _closed_and_bare("quadrotor_6dof", repeat)
+    sc, n_phys, el, el_bare = _closed_and_bare("quadrotor_6dof", repeat)
+    with kernels.pure_path():
+        el_pure = best(lambda: run(sc), repeat)
     return {"mujoco_6dof_closed_loop_steps_per_s": n_phys / el,
             "mujoco_6dof_bare_steps_per_s": n_phys / el_bare,
-            "mujoco_6dof_ratio": el_bare / el}
+            "mujoco_6dof_ratio": el_bare / el, "mujoco_6dof_ratio_pure": el_bare / el_pure}
 
 
 def sweep_speedup(repeat: int) -> dict[str, float]:

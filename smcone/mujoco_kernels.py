@@ -311,8 +311,7 @@ def sixdof_periods(fn, ma, da, k, k_end, k_reset, c0, qpos, qvel, act, uc, ia, r
     -------
     (int, int)
         The period reached and a code: :data:`RUNNING`; 0 complete; 1 diverged, 2 NaN
-        control, 3 Zeno or capped (the Python loop's ``Status.ZENO`` for both); 12 crashed,
-        13 flipped.
+        control, 3 Zeno, 4 capped; 12 crashed, 13 flipped.
     """
     ri, rf, rv, mi, mf, mv, si, sf, sv = P
     xi, fs, st, lat, first, g, rs, cs, ps = S
@@ -341,10 +340,8 @@ def sixdof_periods(fn, ma, da, k, k_end, k_reset, c0, qpos, qvel, act, uc, ia, r
             elif step(t, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs,
                       cs, ps, lt, lr, lm, lb, lp, ld):
                 sc = after_trigger_status(si, fs, st)
-            if sc == 2:
-                code = 2
-            elif sc != 0:
-                code = 3
+            if sc != 0:
+                code = sc
             elif k == n:
                 code = 0
         u = fs[2]

@@ -55,10 +55,9 @@ __all__ = ["Vehicle", "OtherAxesGains", "Quad6DofLoop", "simulate_6dof", "linear
            "Linearization6", "euler_zyx", "quat_zyx"]
 
 _TOL = 1e-9
-#: return codes of :func:`smcone.mujoco_kernels.sixdof_periods` -> Status (the Python
-#: loop's statuses: a trigger cap, like the Zeno guard, stops it as ZENO)
+#: return codes of :func:`smcone.mujoco_kernels.sixdof_periods` -> Status
 _SIXDOF_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
-                 3: Status.ZENO, 12: Status.CRASHED, 13: Status.FLIPPED}
+                 3: Status.ZENO, 4: Status.CAPPED, 12: Status.CRASHED, 13: Status.FLIPPED}
 
 
 def euler_zyx(q: np.ndarray) -> tuple[float, float, float]:
@@ -696,8 +695,8 @@ class Quad6DofLoop:
                 u = ctrl.reset(t, x) if k == 0 else ctrl.step(t, x)
                 if not isfinite(u):
                     status = Status.NAN_CONTROL
-                elif ctrl.capped:
-                    status = Status.ZENO
+                elif ctrl.capped:  # as on the planar rig (issue 8: the cap is "capped")
+                    status = Status.ZENO if ctrl.accumulating else Status.CAPPED
                 elif k == n:
                     status = Status.COMPLETE
             other_axes_ctrl(ql, vl, t, roll, yaw, c, s, rzz, a, b, kc, mix, base)
