@@ -597,8 +597,10 @@ class Quad6DofLoop:
         """``d`` at the physics-step midpoints of periods ``k .. k + _CHUNK - 1`` (to
         ``n_steps``), shape (periods, n_sub)."""
         ks = np.arange(k, min(k + self._CHUNK, self.n_steps))
-        return np.asarray(self.disturbance(ks[:, None] * self.control_dt + sub_mid[None, :]),
-                          dtype=float)
+        # a C-ordered, writable copy: the kernel's argument types stay the same whatever
+        # array a user's disturbance returns (no recompilation)
+        return np.array(self.disturbance(ks[:, None] * self.control_dt + sub_mid[None, :]),
+                        dtype=float, order="C")
 
     def _run_fast(self, plan) -> SimResult | None:
         """The compiled loop; None (nothing run) when the body is outside its limits at
@@ -626,7 +628,7 @@ class Quad6DofLoop:
                       dtype=np.int64)
         cf = np.array([veh.pitch_offset, lim2, self.floor, dt])
         kc = veh.loop_constants(g, z_ref=self.z0, yaw0=self.yaw0, yaw_rate=self.yaw_rate)
-        d_ctrl = np.asarray(self.disturbance(np.arange(n + 1) * dt), dtype=float)
+        d_ctrl = np.array(self.disturbance(np.arange(n + 1) * dt), dtype=float, order="C")
         sub_mid = (np.arange(self.n_sub) + 0.5) * self.h
         rot = np.array(veh.rotors, dtype=np.int64)
         mix = np.ascontiguousarray(veh.mixer, dtype=float)

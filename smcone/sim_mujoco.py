@@ -322,10 +322,12 @@ class MujocoLoop:
         (``ts``, ``tconst`` None without a torque disturbance)."""
         ks = np.arange(k, min(k + self._CHUNK, self.n_steps))
         tk = ks[:, None] * self.control_dt + sub_mid[None, :]
-        ds = np.asarray(self.disturbance(tk), dtype=float)
+        # copies, C-ordered and writable: the kernel's argument types stay the same
+        # whatever array a user's disturbance returns (no recompilation)
+        ds = np.array(self.disturbance(tk), dtype=float, order="C")
         ts = tconst = None
         if self.torque_disturbance is not None:
-            ts = np.asarray(self.torque_disturbance(tk), dtype=float)
+            ts = np.array(self.torque_disturbance(tk), dtype=float, order="C")
             tconst = np.all(ts == ts[:, :1], axis=1)
         return ds, np.all(ds == ds[:, :1], axis=1), ts, tconst
 
@@ -357,7 +359,9 @@ class MujocoLoop:
         ctrl.reset(0.0, x)
         cap = min(ctrl.max_triggers + 1, self.n_steps + 1) + 1
         state, log = compiled.state_from(ctrl, plan, cap + len(ctrl.log))
-        tau_ctrl = self._tau_ctrl if self._tau_ctrl is not None else np.zeros(0)
+        tau_ctrl = np.array(self._tau_ctrl if self._tau_ctrl is not None else np.zeros(0),
+                            dtype=float, order="C")
+        d_ctrl = np.array(self._d_ctrl, dtype=float, order="C")
         R = (self._t, self._x, self._u, self._d, self._qpos, self._qvel, self._act,
              self._coll, self._tau if self._tau is not None else np.zeros(0))
         sub_mid = (np.arange(self.n_sub) + 0.5) * self.h
@@ -373,7 +377,7 @@ class MujocoLoop:
                     ts, tconst = no_ts, no_tc
             k_end = k + 1 if self._one else min(c0 + chunk, self.n_steps + 1)
             k, code = planar_periods(fn, ma, da, k, k_end, 0, c0, d.qpos, d.qvel, d.act,
-                                     d.ctrl, d.qfrc_applied, ia, cf, self._d_ctrl, tau_ctrl,
+                                     d.ctrl, d.qfrc_applied, ia, cf, d_ctrl, tau_ctrl,
                                      ds, dconst, ts, tconst, R, plan.arrays, state, log, io,
                                      fo)
             compiled.sync_controller(ctrl, plan, state, log)
