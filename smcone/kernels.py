@@ -138,13 +138,17 @@ def cache_dir() -> Path:
     """Folder of numba's on-disk cache for smcone's kernels.
 
     ``$SMCONE_NUMBA_CACHE`` if set, else ``~/.cache/smcone/numba-<hash>`` (``$XDG_CACHE_HOME``
-    honoured), the hash taken over the sources of every module with a kernel or helper.
+    honoured), the hash taken over the sources of every module with a kernel or helper, and
+    of every module of the package: the folder is fixed when numba is first set up, and a
+    module imported later (the MuJoCo kernels, imported on the first MuJoCo run) compiles
+    into it, so the hash must already cover its helpers.
     """
     env = os.environ.get("SMCONE_NUMBA_CACHE")
     if env:
         return Path(env)
     h = hashlib.sha256()
-    for f in sorted(_MODULES):
+    package = sorted(str(f) for f in Path(__file__).parent.rglob("*.py"))
+    for f in sorted(_MODULES | set(package)):
         try:
             h.update(Path(f).read_bytes())
         except OSError:  # pragma: no cover - a module without a readable source

@@ -38,19 +38,24 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from . import kernels
+from . import compiled, kernels
 from .compiled import after_trigger_status, step
 from .quad6dof import body_state, other_axes_ctrl
-from .sim_mujoco import body_code, planar_collective
+from .result import Status
+from .sim_mujoco import body_code, planar_collective, planar_read
 
 __all__ = ["mj_step_address", "mj_call", "fast_plan", "planar_periods", "sixdof_periods",
-           "RUNNING", "CALLBACKS"]
+           "run_sixdof", "RUNNING", "CALLBACKS", "SIXDOF_CODES"]
 
 #: return code of a kernel that ran all periods asked for (else a stop code, see the loops)
 RUNNING = -1
 #: MuJoCo's process-global callbacks; any one installed sends a run to the Python loop
 CALLBACKS = ("control", "passive", "act_dyn", "act_gain", "act_bias", "sensor", "time",
              "contactfilter")
+
+#: :func:`sixdof_periods`' stop codes -> Status
+SIXDOF_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
+                3: Status.ZENO, 4: Status.CAPPED, 12: Status.CRASHED, 13: Status.FLIPPED}
 
 _CFUNC = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
@@ -135,21 +140,6 @@ def fast_plan(controller):
         if getattr(mujoco, f"get_mjcb_{name}")() is not None:
             return None, f"pure (generic: a MuJoCo callback is installed (mjcb_{name}))"
     return plan, path
-
-
-@kernels.helper
-def planar_read(qpos, qvel, act, ia, cf, x) -> tuple[bool, float, float, float]:
-    """The pitch rig's state ``x`` (5,) into ``x`` and the loop's fast limit test:
-    ``(within, z, θ, n2)``, ``n2`` the squared norm of ``x`` with the altitude error and
-    vertical velocity (``within`` is False for NaN too; :func:`planar_periods` layout)."""
-    x1, x2, x3, x4 = qpos[ia[0]], qvel[ia[3]], qpos[ia[2]], qvel[ia[5]]
-    x5 = 0.5 * (act[ia[6]] - act[ia[7]])
-    x[0], x[1], x[2], x[3], x[4] = x1, x2, x3, x4, x5
-    zb, vz = qpos[ia[1]], qvel[ia[4]]
-    dz = zb - cf[5]
-    n2 = x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + dz * dz + vz * vz
-    within = n2 <= cf[6] and zb >= cf[7] and -cf[8] <= x3 <= cf[8]
-    return within, zb, x3, n2
 
 
 @kernels.kernel
@@ -391,3 +381,52 @@ def sixdof_periods(fn, ma, da, k, k_end, k_reset, c0, qpos, qvel, act, uc, ia, r
         k += 1
     io[0], io[1] = i, n_sat
     return k, RUNNING
+
+
+def run_sixdof(loop, plan):
+    """:class:`~smcone.quad6dof.Quad6DofLoop` ``loop`` run by :func:`sixdof_periods`, a
+    chunk of periods per call: its :class:`~smcone.result.SimResult`, or None (nothing run)
+    when the body is outside its limits at ``t = 0``, which the Python loop judges without
+    resetting the controller."""
+    m, d, veh, ctrl, g = loop.model, loop.data, loop.vehicle, loop.controller, loop.gains
+    REC, c_q = loop._start()
+    a, b = veh.qadr, veh.vadr
+    prow, actadr = veh.pitch_row.copy(), np.array(veh.actadr, dtype=np.int64)
+    x1, x2, th, x4, x5, _, _, rzz, _, _ = body_state(
+        d.qpos.tolist(), d.qvel.tolist(), d.act.tolist(), a, b, prow.tolist(),
+        list(veh.actadr), veh.pitch_offset)
+    lim2 = loop.divergence_norm ** 2
+    if not (x1 * x1 + x2 * x2 + th * th + x4 * x4 + x5 * x5 <= lim2 and rzz > 0.0
+            and d.qpos[a + 2] >= loop.floor):
+        return None
+    ctrl.reset(0.0, np.array([x1, x2, th, x4, x5]))
+    n, dt = loop.n_steps, loop.control_dt
+    cap = min(ctrl.max_triggers + 1, n + 1) + 1
+    state, log = compiled.state_from(ctrl, plan, cap + len(ctrl.log))
+    limited = bool(np.any(np.isfinite(veh.ctrl_low)) or np.any(np.isfinite(veh.ctrl_high)))
+    ia = np.array([a, b, loop.n_sub, loop.record_every, n, int(limited), c_q],
+                  dtype=np.int64)
+    cf = np.array([veh.pitch_offset, lim2, loop.floor, dt])
+    kc = veh.loop_constants(g, z_ref=loop.z0, yaw0=loop.yaw0, yaw_rate=loop.yaw_rate)
+    d_ctrl = np.array(loop.disturbance(np.arange(n + 1) * dt), dtype=float, order="C")
+    sub_mid = (np.arange(loop.n_sub) + 0.5) * loop.h
+    rot = np.array(veh.rotors, dtype=np.int64)
+    mix = np.ascontiguousarray(veh.mixer, dtype=float)
+    base, io = np.zeros(len(veh.rotors)), np.zeros(2, dtype=np.int64)
+    fn, ma, da = mj_step_address(), m._address, d._address
+    k, chunk = 0, loop._CHUNK
+    while True:
+        ds = loop._disturbance(k, sub_mid)
+        k, code = sixdof_periods(fn, ma, da, k, min(k + chunk, n + 1), 0, k, d.qpos,
+                                 d.qvel, d.act, d.ctrl, ia, rot, actadr, prow,
+                                 veh.pitch_input, mix, kc, veh.ctrl_low, veh.ctrl_high,
+                                 cf, d_ctrl, ds, np.all(ds == ds[:, :1], axis=1), REC,
+                                 base, plan.arrays, state, log, io)
+        k = int(k)
+        if code != RUNNING:
+            break
+    compiled.sync_controller(ctrl, plan, state, log)
+    loop.status = SIXDOF_CODES[int(code)]
+    loop.status_time = k * dt
+    return loop._result(REC[:int(io[0])], int(io[1]), c_q)
+

@@ -55,9 +55,6 @@ __all__ = ["Vehicle", "OtherAxesGains", "Quad6DofLoop", "simulate_6dof", "linear
            "Linearization6", "euler_zyx", "quat_zyx"]
 
 _TOL = 1e-9
-#: return codes of :func:`smcone.mujoco_kernels.sixdof_periods` -> Status
-_SIXDOF_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
-                 3: Status.ZENO, 4: Status.CAPPED, 12: Status.CRASHED, 13: Status.FLIPPED}
 
 
 def euler_zyx(q: np.ndarray) -> tuple[float, float, float]:
@@ -571,11 +568,11 @@ class Quad6DofLoop:
         """
         self.compute_path = "pure"
         if kernels.ENABLED:
-            from .mujoco_kernels import fast_plan
+            from .mujoco_kernels import fast_plan, run_sixdof
 
             plan, self.compute_path = fast_plan(self.controller)
             if plan is not None:
-                out = self._run_fast(plan)
+                out = run_sixdof(self, plan)
                 if out is not None:
                     return out
                 self.compute_path = "pure"
@@ -601,54 +598,6 @@ class Quad6DofLoop:
         # array a user's disturbance returns (no recompilation)
         return np.array(self.disturbance(ks[:, None] * self.control_dt + sub_mid[None, :]),
                         dtype=float, order="C")
-
-    def _run_fast(self, plan) -> SimResult | None:
-        """The compiled loop; None (nothing run) when the body is outside its limits at
-        ``t = 0``, which the Python loop judges without resetting the controller."""
-        from . import compiled
-        from .mujoco_kernels import RUNNING, mj_step_address, sixdof_periods
-
-        m, d, veh, ctrl, g = self.model, self.data, self.vehicle, self.controller, self.gains
-        REC, c_q = self._start()
-        a, b = veh.qadr, veh.vadr
-        prow, actadr = veh.pitch_row.copy(), np.array(veh.actadr, dtype=np.int64)
-        x1, x2, th, x4, x5, _, _, rzz, _, _ = body_state(
-            d.qpos.tolist(), d.qvel.tolist(), d.act.tolist(), a, b, prow.tolist(),
-            list(veh.actadr), veh.pitch_offset)
-        lim2 = self.divergence_norm ** 2
-        if not (x1 * x1 + x2 * x2 + th * th + x4 * x4 + x5 * x5 <= lim2 and rzz > 0.0
-                and d.qpos[a + 2] >= self.floor):
-            return None
-        ctrl.reset(0.0, np.array([x1, x2, th, x4, x5]))
-        n, dt = self.n_steps, self.control_dt
-        cap = min(ctrl.max_triggers + 1, n + 1) + 1
-        state, log = compiled.state_from(ctrl, plan, cap + len(ctrl.log))
-        limited = bool(np.any(np.isfinite(veh.ctrl_low)) or np.any(np.isfinite(veh.ctrl_high)))
-        ia = np.array([a, b, self.n_sub, self.record_every, n, int(limited), c_q],
-                      dtype=np.int64)
-        cf = np.array([veh.pitch_offset, lim2, self.floor, dt])
-        kc = veh.loop_constants(g, z_ref=self.z0, yaw0=self.yaw0, yaw_rate=self.yaw_rate)
-        d_ctrl = np.array(self.disturbance(np.arange(n + 1) * dt), dtype=float, order="C")
-        sub_mid = (np.arange(self.n_sub) + 0.5) * self.h
-        rot = np.array(veh.rotors, dtype=np.int64)
-        mix = np.ascontiguousarray(veh.mixer, dtype=float)
-        base, io = np.zeros(len(veh.rotors)), np.zeros(2, dtype=np.int64)
-        fn, ma, da = mj_step_address(), m._address, d._address
-        k, chunk = 0, self._CHUNK
-        while True:
-            ds = self._disturbance(k, sub_mid)
-            k, code = sixdof_periods(fn, ma, da, k, min(k + chunk, n + 1), 0, k, d.qpos,
-                                     d.qvel, d.act, d.ctrl, ia, rot, actadr, prow,
-                                     veh.pitch_input, mix, kc, veh.ctrl_low, veh.ctrl_high,
-                                     cf, d_ctrl, ds, np.all(ds == ds[:, :1], axis=1), REC,
-                                     base, plan.arrays, state, log, io)
-            k = int(k)
-            if code != RUNNING:
-                break
-        compiled.sync_controller(ctrl, plan, state, log)
-        self.status = _SIXDOF_CODES[int(code)]
-        self.status_time = k * dt
-        return self._result(REC[:int(io[0])], int(io[1]), c_q)
 
     def _run_py(self) -> SimResult:
         """The Python loop (every controller; ``SMCONE_PURE=1``)."""

@@ -13,6 +13,10 @@ per control instant ``t_k = k control_dt``:
    ``torque_disturbance`` is given, the unmatched pitch torque ``τ(t_j)`` into
    ``qfrc_applied`` of the pitch hinge).
 
+On the fast path (:mod:`smcone.kernels`) the same steps run compiled, a chunk of
+control periods per call (:mod:`smcone.mujoco_kernels`, ``docs/fast.md``); the Python loop
+below runs for controllers the compiled path cannot encode and under ``SMCONE_PURE=1``.
+
 No control callback (``mujoco.set_mjcb_control`` is process-global and breaks
 ``mjd_transitionFD`` and model compilation): all state lives in one :class:`MujocoLoop`,
 so several loops can be interleaved in one process. No rerun or matplotlib here.
@@ -36,7 +40,7 @@ from .strategy import Controller
 
 __all__ = ["MujocoLoop", "check_loop_inputs", "simulate_mujoco", "control_substeps",
            "STATE_NAMES", "BodyLimits", "judge_body", "body_code", "planar_collective",
-           "BODY_CODES", "record_row_bytes"]
+           "planar_read", "BODY_CODES", "record_row_bytes"]
 
 #: Names of the paper's states, in order.
 STATE_NAMES = QUADROTOR_STATES
@@ -141,6 +145,22 @@ def planar_collective(k_coll: float, grav: float, kp: float, kd: float, cos_min:
     if c < cos_min:
         c = cos_min
     return k_coll * (grav + kp * (z_ref - z) - kd * vz) / c
+
+
+@kernels.helper
+def planar_read(qpos, qvel, act, ia, cf, x) -> tuple[bool, float, float, float]:
+    """The pitch rig's state ``x`` (5,) into ``x`` and the loop's fast limit test:
+    ``(within, z, θ, n2)``, ``n2`` the squared norm of ``x`` with the altitude error and
+    vertical velocity (``within`` is False for NaN too). ``ia``, ``cf``: the layout of
+    :func:`smcone.mujoco_kernels.planar_periods` (lists in the Python loop)."""
+    x1, x2, x3, x4 = qpos[ia[0]], qvel[ia[3]], qpos[ia[2]], qvel[ia[5]]
+    x5 = 0.5 * (act[ia[6]] - act[ia[7]])
+    x[0], x[1], x[2], x[3], x[4] = x1, x2, x3, x4, x5
+    zb, vz = qpos[ia[1]], qvel[ia[4]]
+    dz = zb - cf[5]
+    n2 = x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + dz * dz + vz * vz
+    within = n2 <= cf[6] and zb >= cf[7] and -cf[8] <= x3 <= cf[8]
+    return within, zb, x3, n2
 
 
 def record_row_bytes(model: mujoco.MjModel) -> int:
@@ -336,19 +356,14 @@ class MujocoLoop:
         initial state; the controller is reset here, in Python, and written back after
         every kernel call (:func:`smcone.compiled.sync_controller`)."""
         from . import compiled
-        from .mujoco_kernels import RUNNING, mj_step_address, planar_periods, planar_read
+        from .mujoco_kernels import RUNNING, mj_step_address, planar_periods
 
         m, d, axis, ctrl = self.model, self.data, self.axis, self.controller
         mujoco.mj_resetData(m, d)
         axis.set_state(d, self.x0, z=self.z0)
-        p, g, lim = axis.params, self.gains, self.limits
-        ia = np.array([axis.qadr_x, axis.qadr_z, axis.qadr_pitch, axis.vadr_x, axis.vadr_z,
-                       axis.vadr_pitch, axis.actadr_rear, axis.actadr_front, axis.act_rear,
-                       axis.act_front, self.n_sub, self.record_every, self.n_steps,
-                       int(self.torque_disturbance is not None)], dtype=np.int64)
-        cf = np.array([p.mass / (2.0 * p.K_m), p.g, g.kp, g.kd, g.cos_min, self.z0,
-                       self.divergence_norm ** 2, lim.floor, lim.max_tilt,
-                       self.divergence_norm, self.control_dt])
+        lim = self.limits
+        ia, cf = self._glue()
+        ia, cf = np.array(ia, dtype=np.int64), np.array(cf, dtype=float)
         x = np.empty(5)
         if not planar_read(d.qpos, d.qvel, d.act, ia, cf, x)[0]:
             # the body is outside its limits at t = 0: the Python loop judges it, without
@@ -398,30 +413,40 @@ class MujocoLoop:
                 return
             yield k - 1
 
+    def _glue(self) -> tuple[list[int], list[float]]:
+        """The integers and floats the per-period glue reads (both loops; the layout of
+        :func:`smcone.mujoco_kernels.planar_periods`' ``ia``, ``cf``)."""
+        axis, p, g, lim = self.axis, self.axis.params, self.gains, self.limits
+        ia = [axis.qadr_x, axis.qadr_z, axis.qadr_pitch, axis.vadr_x, axis.vadr_z,
+              axis.vadr_pitch, axis.actadr_rear, axis.actadr_front, axis.act_rear,
+              axis.act_front, self.n_sub, self.record_every, self.n_steps,
+              int(self.torque_disturbance is not None)]
+        cf = [p.mass / (2.0 * p.K_m), p.g, g.kp, g.kd, g.cos_min, self.z0,
+              self.divergence_norm ** 2, lim.floor, lim.max_tilt, self.divergence_norm,
+              self.control_dt]
+        return [int(v) for v in ia], [float(v) for v in cf]
+
     def _py_loop(self):
-        # Hot loop: everything local. The state read and the altitude law are inlined
-        # copies of PitchAxis.state / PitchAxis.collective / PitchAxis.apply (checked
-        # against them in tests/test_mujoco_loop.py); they cost ~1 us of the ~2 us per
-        # physics step here.
+        # Hot loop: everything local. The state read and the altitude law are the
+        # compiled loop's helpers (planar_read, planar_collective), called as plain
+        # functions; they are PitchAxis.state / PitchAxis.collective / PitchAxis.apply
+        # (checked against them in tests/test_mujoco_loop.py).
         m, d, axis, ctrl = self.model, self.data, self.axis, self.controller
         mujoco.mj_resetData(m, d)
         axis.set_state(d, self.x0, z=self.z0)
         qpos, qvel, act, uc = d.qpos, d.qvel, d.act, d.ctrl
-        iqx, iqz, iqp = axis.qadr_x, axis.qadr_z, axis.qadr_pitch
-        ivx, ivz, ivp = axis.vadr_x, axis.vadr_z, axis.vadr_pitch
-        iar, iaf, icr, icf = axis.actadr_rear, axis.actadr_front, axis.act_rear, axis.act_front
-        p, g = axis.params, self.gains
-        k_coll = p.mass / (2.0 * p.K_m)
-        grav, kp, kd, cos_min, z_ref = p.g, g.kp, g.kd, g.cos_min, self.z0
-        mj_step, isfinite, collective = mujoco.mj_step, math.isfinite, planar_collective
+        ia, cf = self._glue()
+        ivz, ivp = axis.vadr_z, axis.vadr_pitch
+        icr, icf = axis.act_rear, axis.act_front
+        k_coll, grav, kp, kd, cos_min, z_ref = cf[:6]
+        mj_step, isfinite, collective, read = mujoco.mj_step, math.isfinite, \
+            planar_collective, planar_read
         n_sub, dt = self.n_sub, self.control_dt
         d_ctrl, dist, h, chunk = self._d_ctrl, self.disturbance, self.h, self._CHUNK
         sub_mid = (np.arange(n_sub) + 0.5) * h
         T, X, U, D, Q, V, ACT, C = (self._t, self._x, self._u, self._d, self._qpos,
                                     self._qvel, self._act, self._coll)
-        lim2 = self.divergence_norm ** 2
-        limits, floor, tilt_max, judge = self.limits, self.limits.floor, self.limits.max_tilt, \
-            judge_body
+        limits, judge = self.limits, judge_body
         message = ""
         every, n_steps = self.record_every, self.n_steps
         tdist, tau_ctrl, TAU = self.torque_disturbance, self._tau_ctrl, self._tau
@@ -431,14 +456,11 @@ class MujocoLoop:
         i = 0
         for k in range(n_steps + 1):
             t = k * dt
-            x1, x2, x3, x4 = qpos[iqx], qvel[ivx], qpos[iqp], qvel[ivp]
-            x5 = 0.5 * (act[iar] - act[iaf])
-            x[0], x[1], x[2], x[3], x[4] = x1, x2, x3, x4, x5
-            zb, dz, vz = qpos[iqz], qpos[iqz] - z_ref, qvel[ivz]
-            n2 = x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + x5 * x5 + dz * dz + vz * vz
+            within, zb, x3, n2 = read(qpos, qvel, act, ia, cf, x)
+            vz = qvel[ivz]
             status = None
-            # the whole body (judge_body; this test is its fast negation, NaN included)
-            if not (n2 <= lim2 and zb >= floor and -tilt_max <= x3 <= tilt_max):
+            # the whole body (judge_body; `within` is its fast negation, NaN included)
+            if not within:
                 j = judge(z=zb, tilt=x3, body_norm=math.sqrt(n2), limits=limits, t=t)
                 if j is not None:  # None: sqrt(n2) rounded to the bound exactly
                     status, message = j
