@@ -83,6 +83,8 @@ def test_exception_in_a_fresh_run_leaves_no_folder(tmp_path, monkeypatch):
 
 _SIGNAL_SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
+    # Python's own handler even where the parent ignores SIGINT (a shell's background job)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from smcone import plots
     from smcone.cli import main
 

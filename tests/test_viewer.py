@@ -53,6 +53,13 @@ def _listeners(port: int) -> list[str]:
     return out
 
 
+
+#: the CLI with Python's own Ctrl-C handler: a process started from a shell's background job
+#: (or any parent that ignores SIGINT) inherits SIGINT ignored, and Python then keeps it so
+_CTRL_C_CLI = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+               "from smcone.cli import main; sys.exit(main())")
+
+
 class TestServeWeb:
     def test_serves_page_and_recording_on_loopback_only_and_cleans_up(self, short_run):
         with recording.serve_web(short_run, renderer="webgl") as server:
@@ -78,7 +85,7 @@ class TestServeWeb:
 
     def test_cli_view_web_prints_the_url_and_stops_on_ctrl_c(self, short_run):
         proc = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from smcone.cli import main; sys.exit(main())",
+            [sys.executable, "-c", _CTRL_C_CLI,
              "view", str(short_run), "--web", "--renderer", "webgl"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         try:
