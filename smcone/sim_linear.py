@@ -20,9 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.optimize
 
-from . import compiled, kernels
+from . import compiled, kernels, locator
 from .discretize import StepMap
 from .disturbances import Disturbance
 from .plant import LinearPlant
@@ -33,7 +32,8 @@ from .triggers import LATCHED, NEVER, bind_rule, decide, dwell_end
 __all__ = ["simulate", "simulate_fixed", "simulate_exact", "divergence_limit",
            "record_row_bytes", "compute_path"]
 
-_SNAP = 1e-11  # s: a located instant this close to a grid point is taken on the grid
+_SNAP = locator.SNAP  # s: a located instant this close to a grid point is taken on the grid
+_RTOL = 4 * float(np.finfo(float).eps)  # brentq's smallest rtol
 _SEQUENTIAL_BELOW = 12  # steps: expected inter-event length below which stepping is scalar
 
 
@@ -271,8 +271,17 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
     run = _LinearRun(plant, controller, disturbance, x0, t_final, dt, divergence_norm, block,
                      divergence_ratio)
     X, U, t, N, smap = run.X, run.U, run.t, run.N, run.map
-    run.extras["compute_path"] = "pure"
+    plan, run.extras["compute_path"] = compute_path(controller)
+    if not kernels.ENABLED:  # the same plan loop, interpreted (on memoryviews)
+        plan = compiled.encode(controller)
+    if plan is not None and smap._taylor_terms is None:
+        plan = None
+        if kernels.ENABLED:
+            run.extras["compute_path"] = ("pure (generic: the step is too long for the "
+                                          "Taylor segment, ||F|| dt > 2)")
     u = controller.reset(0.0, x0)
+    if plan is not None:
+        return _exact_plan(run, controller, plan, xtol)
     n_located = 0
 
     def locate(k_step: int, t_a: float, x_a: np.ndarray, t_b: float, G_b: np.ndarray,
@@ -298,7 +307,7 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
             if g(0.0) >= 0:
                 tau = 0.0
             else:
-                tau = scipy.optimize.brentq(g, 0.0, h, xtol=xtol, rtol=4 * np.finfo(float).eps)
+                tau = locator.brentq(g, 0.0, h, xtol, _RTOL)
                 step = xtol
                 while tau < h and g(tau) < 0:  # land on the side where the rule has fired
                     tau = min(tau + step, h)
@@ -378,6 +387,47 @@ def simulate_exact(plant: LinearPlant, controller: Controller, disturbance: Dist
         U[k] = u
         L = max(4, min(2 * (j + 1), run.block))
     return run.finish("exact", N, {"n_located": n_located})
+
+
+def _views(arrays):
+    """Memoryviews of ``arrays`` (nested tuples kept): the plain-Python loop indexes them
+    element by element, as Python floats and ints, ~3x faster than numpy scalars."""
+    if isinstance(arrays, tuple):
+        return tuple(_views(a) for a in arrays)
+    return memoryview(np.ascontiguousarray(arrays))
+
+
+def _exact_plan(run: _LinearRun, controller: Controller, plan, xtol: float) -> SimResult:
+    """:func:`simulate_exact`'s loop on the plan (:func:`~smcone.locator.exact_loop`): one
+    compiled call on the fast path; on the pure path the same function, interpreted."""
+    smap, n, K = run.map, run.plant.n, run.map._taylor_terms
+    k_max = plan.k_max
+    scratch = (np.zeros(10), np.zeros((K, n)), np.zeros(n + 4), np.zeros(n), np.zeros(n),
+               np.zeros(k_max), np.zeros(k_max, dtype=np.int64), np.zeros(k_max),
+               np.zeros(k_max), np.zeros(n), np.zeros(n), locator.one_rule_table(plan.ri))
+    cap = min(controller.max_triggers + 2, 2 * (run.N + 1) + 2)
+    Phi = np.ascontiguousarray(smap.Phi)
+    while True:
+        state, log = compiled.state_from(controller, plan, cap + len(controller.log))
+        args = (Phi, smap.E[0], run.W, run.coef, smap._taylor_stack, run.t, run.X, run.U,
+                run.N, run.limit ** 2, float(xtol), _RTOL, run.block, plan.arrays, state, log,
+                scratch)
+        if kernels.ENABLED:
+            k, code, n_located = locator.exact_loop(*args)
+        else:
+            views = tuple(_views(a) if isinstance(a, (np.ndarray, tuple)) else a for a in args)
+            k, code, n_located = locator.exact_loop.py_func(*views)
+        if code != locator.LOG_FULL:
+            break
+        # more triggers than the log holds (several per step): run again with room
+        cap = min(controller.max_triggers + 2, 4 * cap)
+        controller.reset(0.0, run.X[0])
+    locator.raise_error(int(code))
+    compiled.sync_controller(controller, plan, state, log)
+    run.status = compiled.STATUS_CODES[int(code)]
+    if run.status in (Status.ZENO, Status.CAPPED):
+        run.message = controller.cap_reason()
+    return run.finish("exact", int(k), {"n_located": int(n_located)})
 
 
 def simulate(plant: LinearPlant, controller: Controller, disturbance: Disturbance,

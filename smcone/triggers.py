@@ -548,6 +548,7 @@ def dwell_over(t: float, t_i: float, min_dwell: float) -> bool:
     return min_dwell <= 0 or t >= t_i + min_dwell * (1 - 1e-12)
 
 
+@kernels.helper
 def dwell_end(t_i: float, min_dwell: float) -> float:
     """Instant (s) at which a trigger postponed by the dwell is placed between grid points."""
     return t_i + min_dwell

@@ -86,10 +86,9 @@ def test_linear_scenarios_both_paths(name, simulator):
     assert pure.n_triggers > 5
     strat_modes = {m.name for m in setup(sc).strategy.modes}
     assert set(pure.trigger_mode) == strat_modes, "a mode without triggers"
-    assert_same(pure, fast, exact_instants=simulator == "fixed")
+    assert_same(pure, fast)  # located instants too: the same plan loop on both paths
     assert pure.extras["compute_path"] == "pure"
-    if simulator == "fixed":
-        assert fast.extras["compute_path"].startswith("fast")
+    assert fast.extras["compute_path"].startswith("fast")
 
 
 @pytest.mark.parametrize("name", LINEAR)
