@@ -68,6 +68,18 @@ def one_rule_table(ri: np.ndarray) -> np.ndarray:
     return mi1
 
 
+def _same_code(fn):
+    """A second function object running ``fn``'s very code (so that the locator's kernel
+    can inline it at its own call sites, leaving ``fn``'s other callers as they are)."""
+    import types
+
+    return types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                              fn.__closure__)
+
+
+_mode_guards = kernels.helper(inline=True)(_same_code(mode_guards))
+
+
 # -- Brent's method -------------------------------------------------------------------------
 @kernels.helper
 def brent_init(w, xa: float, xb: float, fa: float, fb: float, xtol: float,
@@ -91,7 +103,7 @@ def brent_init(w, xa: float, xb: float, fa: float, fb: float, xtol: float,
     return brent_step(w)
 
 
-@kernels.helper
+@kernels.helper(inline=True)
 def brent_step(w) -> int:
     """One iteration of Brent's method after ``w[4] = f(w[1])``: returns 1 (converged, the
     root is ``w[1]``) or 0 (evaluate ``f`` at the new ``w[1]`` and call again)."""
@@ -204,7 +216,7 @@ def segment_terms(TS, x, u: float, coef, k: int, offset: float, V, z) -> None:
             V[p, i] = v
 
 
-@kernels.helper
+@kernels.helper(inline=True)
 def segment_at(V, tau: float, out) -> None:
     """``x(t_a + tau)`` into ``out`` (n,) from the terms ``V`` of :func:`segment_terms`."""
     K, n = V.shape
@@ -228,14 +240,14 @@ def input_response_at(TS, n: int, tau: float, du: float, out) -> None:
         out[i] += du * v
 
 
-@kernels.helper
+@kernels.helper(inline=True)
 def _guard_at(row: int, t_a: float, tau: float, V, xs, ri, rf, rv, mi1, xi, fs, rs,
               gt) -> float:
     """Guard of rule row ``row`` at ``(t_a + tau, x(t_a + tau))``: the controller step's own
     :func:`~smcone.compiled.mode_guards` on the one-rule table ``mi1`` (row ``q``:
     ``[q, 1, 1, 0, 0]``), so that one rule is evaluated, not its whole mode."""
     segment_at(V, tau, xs)
-    mode_guards(row, t_a + tau, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
+    _mode_guards(row, t_a + tau, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
     return gt[0]
 
 
@@ -268,34 +280,47 @@ def locate(t_a: float, x_a, t_b: float, toff: float, u: float, coef, k: int, gb,
     for i in range(nall):
         if not (gb[i] >= 0) or latb[i] != 0:
             continue
-        g0 = _guard_at(row0 + i, t_a, 0.0, V, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
-        if g0 >= 0:
-            tau = 0.0
-        else:
-            if g0 != g0:
-                return t_a, -1, False, n_loc, NAN_ERROR
-            gh = _guard_at(row0 + i, t_a, h, V, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
-            if gh != gh:
-                return t_a, -1, False, n_loc, NAN_ERROR
-            code = brent_init(w, 0.0, h, g0, gh, xtol, rtol)
-            if code < 0:
-                return t_a, -1, False, n_loc, SIGN_ERROR
-            it = 1
-            while code == 0:
-                if it >= BRENT_MAXITER:
-                    return t_a, -1, False, n_loc, CONVERGENCE_ERROR
-                gv = _guard_at(row0 + i, t_a, w[1], V, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
+        # One guard evaluation a pass (one call site): phase 0 at tau = 0 (fired there?),
+        # 1 at tau = h (start Brent), 2 Brent's iterates, 3 the nudge onto the fired side.
+        phase, at, tau, g0, step, it, code = 0, 0.0, 0.0, 0.0, xtol, 0, 0
+        while True:
+            gv = _guard_at(row0 + i, t_a, at, V, xs, ri, rf, rv, mi1, xi, fs, rs, gt)
+            if phase == 3:  # while tau < h and g(tau) < 0: tau += step; step *= 2
+                if not (gv < 0):
+                    break
+                tau = min(tau + step, h)
+                step *= 2
+                if not (tau < h):
+                    break
+                at = tau
+                continue
+            if phase == 0:
+                if gv >= 0:
+                    break  # fired at t_a: tau = 0
                 if gv != gv:
                     return t_a, -1, False, n_loc, NAN_ERROR
+                g0, phase, at = gv, 1, h
+                continue
+            if gv != gv:
+                return t_a, -1, False, n_loc, NAN_ERROR
+            if phase == 1:
+                code = brent_init(w, 0.0, h, g0, gv, xtol, rtol)
+                if code < 0:
+                    return t_a, -1, False, n_loc, SIGN_ERROR
+                it = 1
+            else:
                 w[4] = gv
                 code = brent_step(w)
                 it += 1
-            tau = w[1]
-            step = xtol
-            while tau < h and _guard_at(row0 + i, t_a, tau, V, xs, ri, rf, rv, mi1, xi, fs,
-                                        rs, gt) < 0:  # land on the side where the rule has fired
-                tau = min(tau + step, h)
-                step *= 2
+            if code == 0:
+                if it >= BRENT_MAXITER:
+                    return t_a, -1, False, n_loc, CONVERGENCE_ERROR
+                phase, at = 2, w[1]
+                continue
+            tau = w[1]  # the root: land on the side where the rule has fired
+            if not (tau < h):
+                break
+            phase, at = 3, tau
         n_loc += 1
         first[i] = t_a + tau
         taus[i] = tau
@@ -319,7 +344,7 @@ def locate(t_a: float, x_a, t_b: float, toff: float, u: float, coef, k: int, gb,
     return t_star, r, dwell, n_loc, 0
 
 
-@kernels.helper
+@kernels.helper(inline=True)
 def _row_decision(m: int, t: float, x, ri, rf, rv, mi, sf, xi, fs, st, lat, first, g,
                   rs) -> tuple[int, bool]:
     """One grid row of ``Controller.scan`` + ``latch``: ``(rule, held)``, the index of the
@@ -327,7 +352,7 @@ def _row_decision(m: int, t: float, x, ri, rf, rv, mi, sf, xi, fs, st, lat, firs
     the combination holds inside the minimum dwell (``st[1] = 1``; ``rule`` is then the
     one :func:`~smcone.triggers.decide` names, and the fired rules are latched)."""
     R, nall, req = mi[m, 1], mi[m, 2], mi[m, 3] != 0
-    mode_guards(m, t, x, ri, rf, rv, mi, xi, fs, rs, g)
+    _mode_guards(m, t, x, ri, rf, rv, mi, xi, fs, rs, g)
     for i in range(nall):
         first[i] = -1.0 if lat[i] != 0 else (0.0 if g[i] >= 0.0 else NEVER)
     r = decide(first, R, req, 0, nall)[1]
