@@ -46,8 +46,8 @@ LOG_FULL = 8
 #: error codes -> (exception class, message), as scipy's ``brentq`` raises them
 ERRORS = {SIGN_ERROR: (ValueError, "f(a) and f(b) must have different signs"),
           NAN_ERROR: (ValueError, "The function value is NaN; solver cannot continue."),
-          CONVERGENCE_ERROR: (RuntimeError, f"Failed to converge after {BRENT_MAXITER} "
-                                            f"iterations")}
+          CONVERGENCE_ERROR: (RuntimeError, "Failed to converge within maxiter iterations "
+                                            f"({BRENT_MAXITER} in the locator)")}
 
 
 def raise_error(code: int) -> None:
@@ -189,7 +189,8 @@ def segment_terms(TS, x, u: float, coef, k: int, offset: float, V, z) -> None:
     step ``k``, whose disturbance cubic is ``coef[k]`` (``run.coef``, (N, 4)), input ``u``
     held.
 
-    ``TS`` (K n, n + 4) is :attr:`~smcone.discretize.StepMap._taylor_stack`; ``z`` (n + 4,)
+    ``TS`` (K n (n + 4),) is :attr:`~smcone.discretize.StepMap._taylor_stack` flattened,
+    ``V`` (K n,) the terms flattened (``V[p n + i]``: ``tau^p``, state ``i``); ``z`` (n + 4,)
     scratch. The cubic is re-expanded about the start point (``discretize._shift``).
     """
     n = x.shape[0]
@@ -206,24 +207,26 @@ def segment_terms(TS, x, u: float, coef, k: int, offset: float, V, z) -> None:
     z[n + 1] = b1
     z[n + 2] = 2.0 * b2
     z[n + 3] = 6.0 * b3
-    K = V.shape[0]
     m = z.shape[0]
-    for p in range(K):
-        for i in range(n):
-            v = 0.0
-            for j in range(m):
-                v += TS[p * n + i, j] * z[j]
-            V[p, i] = v
+    for r in range(V.shape[0]):  # row r = p n + i of the stack
+        v = 0.0
+        base = r * m
+        for j in range(m):
+            v += TS[base + j] * z[j]
+        V[r] = v
 
 
 @kernels.helper(inline=True)
 def segment_at(V, tau: float, out) -> None:
     """``x(t_a + tau)`` into ``out`` (n,) from the terms ``V`` of :func:`segment_terms`."""
-    K, n = V.shape
+    n = out.shape[0]
+    top = V.shape[0] - n
     for i in range(n):
-        v = V[K - 1, i]
-        for k in range(K - 2, -1, -1):
-            v = v * tau + V[k, i]
+        r = top + i
+        v = V[r]
+        while r >= n:
+            r -= n
+            v = v * tau + V[r]
         out[i] = v
 
 
@@ -232,11 +235,15 @@ def input_response_at(TS, n: int, tau: float, du: float, out) -> None:
     """``out += du E_0(tau)``, the response to a step ``du`` of ``u`` held ``tau`` (s): the
     column ``n`` of the Taylor terms ``TS`` by Horner's rule (the continuation after a
     located trigger: the old segment at the next grid point plus this)."""
-    K = TS.shape[0] // n
+    m = n + 4
+    step = n * m
+    top = TS.shape[0] - step
     for i in range(n):
-        v = TS[(K - 1) * n + i, n]
-        for p in range(K - 2, -1, -1):
-            v = v * tau + TS[p * n + i, n]
+        r = top + i * m + n
+        v = TS[r]
+        while r >= step:
+            r -= step
+            v = v * tau + TS[r]
         out[i] += du * v
 
 
@@ -372,6 +379,9 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
                block: int, P, S, L, Z) -> tuple[int, int, int]:
     """The event-located loop of ``simulate_exact`` from ``X[0]`` (controller reset).
 
+    ``Phi`` (n n,), ``W`` (N n,), ``X`` ((N + 1) n,) and ``TS`` are flattened (C order):
+    element access on one index is what the interpreted pure path is fastest at.
+
     Grid points are stepped one at a time (``Φ x + E_0 u + W_k``) in the pure driver's
     block schedule (8 rows, doubling to ``block``; after a trigger in row ``j``
     ``max(4, min(2 (j + 1), block))``): a trigger postponed by the minimum dwell within a
@@ -384,7 +394,7 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
     xi, fs, st, lat, first, g, rs, cs, ps = S
     lt, lr, lm, lb, lp, ld = L
     w, V, z, xs, xa, gb, latb, taus, gt, x, x_star, mi1 = Z
-    n = X.shape[1]
+    n = E0.shape[0]
     u = fs[2]
     n_loc = 0
     k = 0
@@ -397,14 +407,17 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
         r = -1
         while j < Lb:
             kk = k + j
+            b = kk * n
             for i in range(n):
                 v = 0.0
+                row = i * n
                 for q in range(n):
-                    v += Phi[i, q] * X[kk, q]
-                x[i] = v + E0[i] * u + W[kk, i]
+                    v += Phi[row + q] * X[b + q]
+                x[i] = v + E0[i] * u + W[b + i]
             U[kk] = u
+            b += n
             for i in range(n):
-                X[kk + 1, i] = x[i]
+                X[b + i] = x[i]
             m = st[0]
             r, held = _row_decision(m, t[kk + 1], x, ri, rf, rv, mi, sf, xi, fs, st, lat,
                                     first, g, rs)
@@ -427,7 +440,7 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
         k += j
         t_a = t[k]
         for i in range(n):
-            xa[i] = X[k, i]
+            xa[i] = X[k * n + i]
         m = st[0]
         for i in range(mi[m, 2]):
             gb[i] = g[i]
@@ -450,7 +463,7 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
                 return k, code, n_loc
             if t_star == t[k + 1]:
                 for i in range(n):
-                    X[k + 1, i] = x_star[i]
+                    X[(k + 1) * n + i] = x_star[i]
                 break
             # continue from the off-grid instant to the next grid point with the new u: the
             # old segment there plus the response to the change of u since t_star
@@ -464,7 +477,7 @@ def exact_loop(Phi, E0, W, coef, TS, t, X, U, N: int, lim2: float, xtol: float, 
                                     first, g, rs)
             if r < 0 or held:  # latched (held by the dwell): no trigger at this point
                 for i in range(n):
-                    X[k + 1, i] = x[i]
+                    X[(k + 1) * n + i] = x[i]
                 break
             for i in range(mi[m, 2]):
                 gb[i] = g[i]

@@ -8,7 +8,10 @@ on the output grid ``t_k = k dt`` and drive a :class:`~smcone.strategy.Controlle
   inter-event times are multiples of ``dt``.
 * :func:`simulate_exact` finds each trigger instant between grid points by bracketing the
   guard of the rule that fired (Brent's method, ``|Δt| <= 1e-12`` s), switches ``u``
-  there and continues from the off-grid instant; outputs stay on the grid.
+  there and continues from the off-grid instant; outputs stay on the grid. A controller
+  :func:`~smcone.compiled.encode` takes runs :func:`~smcone.locator.exact_loop` (compiled
+  on the fast path, its plain source on the pure path: the same bits); others the generic
+  driver below.
 
 Grid points are checked in vectorised blocks: with ``u`` held, the next ``L`` states are
 one matrix product (:meth:`~smcone.discretize.StepMap.propagate`); the block grows while
@@ -402,16 +405,20 @@ def _exact_plan(run: _LinearRun, controller: Controller, plan, xtol: float) -> S
     compiled call on the fast path; on the pure path the same function, interpreted."""
     smap, n, K = run.map, run.plant.n, run.map._taylor_terms
     k_max = plan.k_max
-    scratch = (np.zeros(10), np.zeros((K, n)), np.zeros(n + 4), np.zeros(n), np.zeros(n),
+    scratch = (np.zeros(10), np.zeros(K * n), np.zeros(n + 4), np.zeros(n), np.zeros(n),
                np.zeros(k_max), np.zeros(k_max, dtype=np.int64), np.zeros(k_max),
                np.zeros(k_max), np.zeros(n), np.zeros(n), locator.one_rule_table(plan.ri))
     cap = min(controller.max_triggers + 2, 2 * (run.N + 1) + 2)
-    Phi = np.ascontiguousarray(smap.Phi)
+    # flat views (C order) of the arrays the loops index element by element
+    Phi = np.ascontiguousarray(smap.Phi).reshape(-1)
+    W, X = run.W.reshape(-1), run.X.reshape(-1)
+    TS = np.ascontiguousarray(smap._taylor_stack).reshape(-1)
+    if not (np.shares_memory(X, run.X) and np.shares_memory(W, run.W)):
+        raise AssertionError("the flat views must share the run's memory")
     while True:
         state, log = compiled.state_from(controller, plan, cap + len(controller.log))
-        args = (Phi, smap.E[0], run.W, run.coef, smap._taylor_stack, run.t, run.X, run.U,
-                run.N, run.limit ** 2, float(xtol), _RTOL, run.block, plan.arrays, state, log,
-                scratch)
+        args = (Phi, smap.E[0], W, run.coef, TS, run.t, X, run.U, run.N, run.limit ** 2,
+                float(xtol), _RTOL, run.block, plan.arrays, state, log, scratch)
         if kernels.ENABLED:
             k, code, n_located = locator.exact_loop(*args)
         else:
