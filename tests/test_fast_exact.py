@@ -247,3 +247,16 @@ def test_a_controller_the_plan_cannot_hold_runs_generic():
     assert pure.n_triggers > 5
     np.testing.assert_array_equal(fast.x, pure.x)
     np.testing.assert_array_equal(fast.trigger_times, pure.trigger_times)
+
+
+@needs_numba
+def test_more_triggers_than_the_first_log_holds():
+    # Example 2 piles triggers up on the boundary of D at 1.206 s (Zeno guard off here):
+    # 5000 triggers in 1300 steps overflow the kernel's first log (2 (N + 1) + 2 entries),
+    # which runs again with room, on both paths alike
+    sc = scenario.load("example2", ["t_final=1.3", "guards.max_triggers=5000",
+                                    "guards.zeno_count=1000000"])
+    pure, fast = both_exact(sc)
+    assert pure.status.value == "capped"
+    assert pure.n_triggers > 2 * (1300 + 1) + 2
+    assert_bits(pure, fast)
