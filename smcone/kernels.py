@@ -32,6 +32,7 @@ import importlib.util
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -212,7 +213,13 @@ class Kernel:
         if len(d.signatures) == 0 or not self._warm:
             global _compile_seconds
             t0 = time.perf_counter()
-            out = d(*args)
+            # Compiling, numba may warn about its own internals ("variable ... is not in
+            # scope", a pedantic check of the compiler): that is not the run's business
+            # and, caught with the run's warnings, would make the first run's summary
+            # differ from the next one's. Only numba's own warnings are silenced.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", _setup_numba().core.errors.NumbaWarning)
+                out = d(*args)
             _compile_seconds += time.perf_counter() - t0
             self._warm.add(True)
             return out

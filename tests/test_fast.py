@@ -245,3 +245,25 @@ def test_compile_time_is_reported_apart():
         kernels.set_enabled(old)
     assert kernels.compile_seconds() > 0.0
     assert math.isfinite(kernels.compile_seconds())
+
+
+def test_a_first_call_keeps_numbas_own_warnings_out_of_the_run(monkeypatch):
+    # Compiling, numba may warn about its internals ("variable ... is not in scope"):
+    # caught with a run's warnings it made a cold-cache run's summary differ (CI). The
+    # first call silences numba's warnings only; a warning of the kernel's own is kept.
+    import numba
+
+    def fake_dispatcher(*args):
+        warnings.warn("variable 'x.1' is not in scope",
+                      numba.core.errors.NumbaPedanticWarning, stacklevel=1)
+        warnings.warn("the kernel's own", RuntimeWarning, stacklevel=1)
+        return 7
+
+    fake_dispatcher.signatures = []
+    k = kernels.Kernel(lambda: 7)
+    monkeypatch.setattr(kernels, "ENABLED", True)
+    monkeypatch.setattr(k, "compiled", lambda: fake_dispatcher)
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        assert k() == 7
+    assert [str(w.message) for w in got] == ["the kernel's own"]
