@@ -1,7 +1,7 @@
 """Side by side: Example 3 (20 s) fixed and exact, quadrotor_mujoco 5 s, two source trees.
 
     git archive a2b9aad | tar -x -C /tmp/base
-    python benchmarks/side_by_side.py /tmp/base [REPEAT]
+    python benchmarks/side_by_side.py /tmp/base [REPEAT] [--pure-base]
 
 Each tree runs in its own subprocess (PYTHONPATH = the tree), alternating, after a short
 warm-up run of each case (imports and first calls are not timed); the CPU time of
@@ -40,9 +40,13 @@ print(json.dumps(out))
 
 def main() -> None:
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    trees = {"base": (os.path.abspath(sys.argv[1]), {}), "pure": (here, {"SMCONE_PURE": "1"}),
-             "this": (here, {})}
-    repeat = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    args = [a for a in sys.argv[1:] if a != "--pure-base"]
+    # --pure-base: the base tree on its pure path too (a base with a compiled path of its
+    # own would otherwise be compared, pure against compiled)
+    base_env = {"SMCONE_PURE": "1"} if "--pure-base" in sys.argv else {}
+    trees = {"base": (os.path.abspath(args[0]), base_env),
+             "pure": (here, {"SMCONE_PURE": "1"}), "this": (here, {})}
+    repeat = int(args[1]) if len(args) > 1 else 3
     best: dict[str, dict] = {k: {} for k in trees}
     for _ in range(repeat):
         for name, (path, extra) in trees.items():
