@@ -27,7 +27,7 @@ import pytest
 from smcone import compiled, kernels, scenario
 from smcone.build import run, setup
 from smcone.sim_batched import simulate_batched
-from smcone.sim_linear import simulate_fixed
+from smcone.sim_linear import simulate_exact, simulate_fixed
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE,
                                 reason="numba is not installed (pip install 'smcone[fast]')")
@@ -181,7 +181,9 @@ def test_compiled_and_plain_source_give_the_same_bits():
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
 
 
-def test_a_rule_from_outside_runs_on_the_generic_path():
+@pytest.mark.parametrize("simulate", [simulate_fixed, simulate_exact],
+                         ids=["fixed", "exact"])
+def test_a_rule_from_outside_runs_on_the_generic_path(simulate):
     from test_decision import RelativeErrorRule  # a sibling test module
 
     from smcone.strategy import Controller, Mode, Strategy
@@ -196,8 +198,8 @@ def test_a_rule_from_outside_runs_on_the_generic_path():
     for on in (False, True):
         old = kernels.set_enabled(on)
         try:
-            out.append(simulate_fixed(su.plant, Controller(strat), su.disturbance, su.x0,
-                                      t_final=1.0, dt=1e-3))
+            out.append(simulate(su.plant, Controller(strat), su.disturbance, su.x0,
+                                t_final=1.0, dt=1e-3))
         finally:
             kernels.set_enabled(old)
     pure, fast = out

@@ -223,33 +223,6 @@ def test_example3_20s_both_paths_and_the_generic_driver():
 
 
 @needs_numba
-def test_a_controller_the_plan_cannot_hold_runs_generic():
-    from test_decision import RelativeErrorRule  # a sibling test module
-
-    from smcone.strategy import Controller, Mode, Strategy
-    from smcone.triggers import AnyOf
-
-    su = setup(scenario.load("example3", ["t_final=1"]))
-    base = su.strategy
-    strat = Strategy("user", (Mode("user", base.modes[0].law,
-                                   AnyOf(RelativeErrorRule(5.0, 0.05))),),
-                     "always", base.surfaces, base.delta, base.bounds)
-    out = []
-    for on in (False, True):
-        old = kernels.set_enabled(on)
-        try:
-            out.append(simulate_exact(su.plant, Controller(strat), su.disturbance, su.x0,
-                                      t_final=1.0, dt=1e-3))
-        finally:
-            kernels.set_enabled(old)
-    pure, fast = out
-    assert fast.extras["compute_path"].startswith("pure (generic: rule RelativeErrorRule")
-    assert pure.n_triggers > 5
-    np.testing.assert_array_equal(fast.x, pure.x)
-    np.testing.assert_array_equal(fast.trigger_times, pure.trigger_times)
-
-
-@needs_numba
 def test_more_triggers_than_the_first_log_holds():
     # Example 2 piles triggers up on the boundary of D at 1.206 s (Zeno guard off here):
     # 5000 triggers in 1300 steps overflow the kernel's first log (2 (N + 1) + 2 entries),
