@@ -450,15 +450,44 @@ def trigger(t: float, x, r: int, dwell: bool, ri, rf, rv, mi, mf, mv, si, sf, sv
 
 
 @kernels.helper
+def quiet(m: int, t: float, mi, sf, fs, lat, g) -> bool:
+    """Whether :func:`step` at ``t`` would do nothing once the guards of mode ``m`` are in
+    ``g``: outside any minimum dwell, no rule latched and no guard ``>= 0`` (NaN counts
+    as not firing, as in :func:`step`). The loops test it inline before calling
+    :func:`step_guarded`, so a grid point where nothing fires costs the guards alone.
+    """
+    md = sf[1]
+    if md > 0 and t < dwell_threshold(fs[0], md):
+        return False
+    for i in range(mi[m, 2]):
+        if lat[i] != 0 or g[i] >= 0.0:
+            return False
+    return True
+
+
+@kernels.helper
 def step(t: float, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs, cs,
          ps, lt, lr, lm, lb, lp, ld) -> bool:
     """``Controller.step`` at one control instant; True if it triggered (``fs[2]`` is the
     held ``u``). Every guard of the mode is evaluated (``Controller.step`` skips an escape
     rule's where the combination holds: it cannot win there, so the decision is the same).
+    :func:`mode_guards`, then :func:`step_guarded` unless :func:`quiet`.
     """
     m = st[0]
-    R, nall, req = mi[m, 1], mi[m, 2], mi[m, 3] != 0
     mode_guards(m, t, x, ri, rf, rv, mi, xi, fs, rs, g)
+    if quiet(m, t, mi, sf, fs, lat, g):
+        return False
+    return step_guarded(t, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g,
+                        rs, cs, ps, lt, lr, lm, lb, lp, ld)
+
+
+@kernels.helper
+def step_guarded(t: float, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g,
+                 rs, cs, ps, lt, lr, lm, lb, lp, ld) -> bool:
+    """:func:`step` after :func:`mode_guards` has filled ``g`` for the mode in force: the
+    dwell, latching, the decision (:func:`~smcone.triggers.decide`) and the trigger."""
+    m = st[0]
+    R, nall, req = mi[m, 1], mi[m, 2], mi[m, 3] != 0
     md = sf[1]
     if md > 0 and t < dwell_threshold(fs[0], md):
         for i in range(nall):
@@ -526,8 +555,15 @@ def fixed_loop(Phi, E0, W, t, X, U, N: int, lim2: float, P, S, L) -> tuple[int, 
         X[k + 1, :] = x
         if not _dot(x, x) <= lim2:
             return k + 1, 1
-        if step(t[k + 1], x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs,
-                cs, ps, lt, lr, lm, lb, lp, ld):
+        # step(), with its guards and quiet test here: a grid point where nothing fires
+        # makes no call with the 26 arrays (each call costs ~0.3 us of reference counts).
+        tk = t[k + 1]
+        m = st[0]
+        mode_guards(m, tk, x, ri, rf, rv, mi, xi, fs, rs, g)
+        if quiet(m, tk, mi, sf, fs, lat, g):
+            continue
+        if step_guarded(tk, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g,
+                        rs, cs, ps, lt, lr, lm, lb, lp, ld):
             u = fs[2]
             code = after_trigger_status(si, fs, st)
             if code != 0:
