@@ -65,6 +65,8 @@ __all__ = ["Plan", "encode", "why_not", "fixed_loop", "sync_controller", "STATUS
 # rule codes
 DIRECTION, SIZE_REL, SIZE_ABS, ERROR_NORM, PERIODIC, REGION, BOTH = range(7)
 #: kernel status codes -> Status
+#: the code of a loop (or a MuJoCo period) that goes on: none of :data:`STATUS_CODES`
+RUNNING = -1
 STATUS_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
                 3: Status.ZENO, 4: Status.CAPPED}
 
@@ -530,6 +532,24 @@ def after_trigger_status(si, fs, st) -> int:
     if st[3] > si[3]:
         return 4
     return 0
+
+
+@kernels.helper
+def period_code(k: int, k_reset: int, k_last: int, t: float, x, ri, rf, rv, mi, mf, mv, si, sf,
+                sv, xi, fs, st, lat, first, g, rs, cs, ps, lt, lr, lm, lb, lp, ld) -> int:
+    """One control instant ``k`` of a MuJoCo loop whose state read passed its limits:
+    :func:`step` (not at ``k_reset``, where Python reset the controller and only the stops
+    after a trigger are checked), then the code of the period: a stop of
+    :func:`after_trigger_status`, 0 at ``k_last`` (complete), else :data:`RUNNING`."""
+    sc = 0
+    if k == k_reset:
+        sc = after_trigger_status(si, fs, st)
+    elif step(t, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs, cs, ps,
+              lt, lr, lm, lb, lp, ld):
+        sc = after_trigger_status(si, fs, st)
+    if sc != 0:
+        return sc
+    return 0 if k == k_last else RUNNING
 
 
 @kernels.kernel

@@ -39,7 +39,7 @@ import mujoco
 import numpy as np
 
 from . import compiled, kernels
-from .compiled import after_trigger_status, step
+from .compiled import RUNNING, period_code
 from .quad6dof import body_state, other_axes_ctrl
 from .result import Status
 from .sim_mujoco import body_code, planar_collective, planar_read
@@ -47,8 +47,6 @@ from .sim_mujoco import body_code, planar_collective, planar_read
 __all__ = ["mj_step_address", "mj_call", "fast_plan", "planar_periods", "sixdof_periods",
            "run_sixdof", "RUNNING", "CALLBACKS", "SIXDOF_CODES"]
 
-#: return code of a kernel that ran all periods asked for (else a stop code, see the loops)
-RUNNING = -1
 #: MuJoCo's process-global callbacks; any one installed sends a run to the Python loop
 CALLBACKS = ("control", "passive", "act_dyn", "act_gain", "act_bias", "sensor", "time",
              "contactfilter")
@@ -207,16 +205,8 @@ def planar_periods(fn, ma, da, k, k_end, k_reset, c0, qpos, qvel, act, uc, qfrc,
                 code = 10 + b
                 fo[0], fo[1], fo[2] = zb, x3, n2
         else:
-            sc = 0
-            if k == k_reset:
-                sc = after_trigger_status(si, fs, st)
-            elif step(t, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs,
-                      cs, ps, lt, lr, lm, lb, lp, ld):
-                sc = after_trigger_status(si, fs, st)
-            if sc != 0:
-                code = sc
-            elif k == n_steps:
-                code = 0
+            code = period_code(k, k_reset, n_steps, t, x, ri, rf, rv, mi, mf, mv, si, sf, sv,
+                               xi, fs, st, lat, first, g, rs, cs, ps, lt, lr, lm, lb, lp, ld)
         u = fs[2]
         a_c = planar_collective(k_coll, grav, kp, kd, cos_min, z_ref, zb, qvel[ia[4]], x3)
         if k % every == 0 or code != RUNNING:
@@ -324,16 +314,8 @@ def sixdof_periods(fn, ma, da, k, k_end, k_reset, c0, qpos, qvel, act, uc, ia, r
         elif qpos[a + 2] < floor:
             code = 12
         else:
-            sc = 0
-            if k == k_reset:
-                sc = after_trigger_status(si, fs, st)
-            elif step(t, x, ri, rf, rv, mi, mf, mv, si, sf, sv, xi, fs, st, lat, first, g, rs,
-                      cs, ps, lt, lr, lm, lb, lp, ld):
-                sc = after_trigger_status(si, fs, st)
-            if sc != 0:
-                code = sc
-            elif k == n:
-                code = 0
+            code = period_code(k, k_reset, n, t, x, ri, rf, rv, mi, mf, mv, si, sf, sv,
+                               xi, fs, st, lat, first, g, rs, cs, ps, lt, lr, lm, lb, lp, ld)
         u = fs[2]
         other_axes_ctrl(qpos, qvel, t, roll, yaw, c, s, rzz, a, b, kc, mix, base)
         dk = d_ctrl[k]
