@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .. import jobs
+from .. import jobs, kernels
 from ..outputs import prepare_dir
 from . import StudyResult
 from .tradeoff_figures import plot_fronts
@@ -165,7 +165,8 @@ def run_tradeoff(scenario: str, out: str | os.PathLike = DEFAULT_OUT, *,
         with contextlib.suppress(ValueError, KeyError, TypeError):
             sessions = list(json.loads((out / "timing.json").read_text())["sessions"])
     sessions.append({"elapsed_s": elapsed, "n_run": n_run,
-                     "workers": "dask" if dask else (workers or os.cpu_count())})
+                     "workers": "dask" if dask else (workers or os.cpu_count()),
+                     "compute_path": kernels.path_name()})
     timing = {"elapsed_s": elapsed, "n_rows": len(rows), "n_run": n_run,
               "n_resumed": n_resumed, "workers": sessions[-1]["workers"],
               "sessions": sessions}

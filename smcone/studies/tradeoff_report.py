@@ -205,7 +205,9 @@ def render_report(*, scenario: str, cfg: TradeoffConfig, rows: Sequence[Mapping[
                                           "n_run": timing["n_run"],
                                           "workers": timing["workers"]}]
         each = "; ".join(f"{s['n_run']} runs in {s['elapsed_s']:.0f} s on {s['workers']} "
-                         f"worker(s)" for s in ses if s["n_run"] > 0) or "no run"
+                         f"worker(s)" + (f", {s['compute_path']} path" if s.get("compute_path")
+                                         else "")
+                         for s in ses if s["n_run"] > 0) or "no run"
         if any(s["n_run"] == 0 for s in ses):
             each += " (then regenerated from the journal alone)"
         cpu = [r["cpu_time"] for r in rows if isinstance(r.get("cpu_time"), int | float)]
@@ -231,7 +233,10 @@ def render_report(*, scenario: str, cfg: TradeoffConfig, rows: Sequence[Mapping[
         lines += ["## Cost", "",
                   f"{timing['n_rows']} rows; wall time per session of the command "
                   f"(a session that resumes from the journal runs only the missing rows): "
-                  f"{each}. The machine's load is not controlled." + est, ""]
+                  f"{each}. The machine's load is not controlled." + est
+                  + " The compiled and pure paths agree to rounding; a run that chatters "
+                    "at the sampling rate can amplify it (docs/fast.md, \"Chattering runs "
+                    "and rounding\").", ""]
     return "\n".join(lines).rstrip() + "\n"
 
 
