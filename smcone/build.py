@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from .blas import single_thread
 from .bounds import condition_9
 from .disturbances import Disturbance, make_disturbance
 from .errors import ModelError, PlantError, ScenarioError, SurfaceError
@@ -184,8 +185,14 @@ def run(scen: Scenario, *, simulator: str | None = None,
     ``controller`` replaces the scenario's fresh :meth:`Setup.controller` (see
     :func:`smcone.simulate` for what each simulator asks of it). The simulator is looked
     up in :data:`smcone.simulators.SIMULATORS`; ``mujoco`` runs the planar rig or, for a
-    free-body model, the 6-DOF loop (:func:`smcone.quad6dof.simulate_6dof`).
+    free-body model, the 6-DOF loop (:func:`smcone.quad6dof.simulate_6dof`). It runs with
+    one BLAS thread (:func:`smcone.blas.single_thread`: the same numbers, less time).
     """
+    with single_thread():
+        return _run(scen, simulator, controller)
+
+
+def _run(scen: Scenario, simulator: str | None, controller: Any) -> tuple[SimResult, Setup]:
     su = setup(scen)
     name = simulator or scen["simulator"]
     sim = SIMULATORS.get(name)

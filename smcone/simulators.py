@@ -28,6 +28,8 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+from .blas import single_thread
+
 __all__ = ["Simulator", "SIMULATORS", "SCENARIO_SIMULATORS", "LINEAR_SIMULATORS"]
 
 
@@ -60,8 +62,10 @@ class Simulator:
         return getattr(importlib.import_module(module, __package__), func)
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        """Call the simulator (see its own documentation for the arguments)."""
-        return self.load()(*args, **kwargs)
+        """Call the simulator (see its own documentation for the arguments), with one
+        BLAS thread (:func:`smcone.blas.single_thread`)."""
+        with single_thread():
+            return self.load()(*args, **kwargs)
 
 
 #: Every simulator, by name.

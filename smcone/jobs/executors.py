@@ -5,7 +5,7 @@ runs every distinct task once and returns the rows in task order; :func:`run_jou
 is the resumable loop (rows journaled as they arrive, journaled keys not run again). The
 local processes are one persistent pool, reused by every call of this process that asks for the same
 number of workers (:func:`shutdown_pool` stops it; it also stops at exit). Workers run one
-BLAS thread (:func:`blas_threads`); a dead worker raises
+BLAS thread (:mod:`smcone.blas`); a dead worker raises
 :class:`~smcone.errors.ExecutorError` (and the next call forks a fresh pool).
 :class:`Progress` draws the progress line.
 """
@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TextIO
 
+from .. import blas
 from ..errors import ExecutorError, MissingDependency
 from .tables import append_row, read_journal
 from .tasks import Task, run_task
@@ -32,66 +33,9 @@ __all__ = ["run_tasks", "run_all", "run_journaled", "Journaled", "Progress", "bl
 
 
 # -- BLAS threads --------------------------------------------------------------------------
-_BLAS_SYMBOLS = (("openblas_set_num_threads", "openblas_get_num_threads"),
-                 ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-                 ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-                 ("openblas_set_num_threads64_", "openblas_get_num_threads64_"))
-
-
-def openblas_libraries() -> list[tuple[Callable[[int], None], Callable[[], int]]]:
-    """(set, get) thread-count functions of every OpenBLAS mapped into this process
-    (Linux; numpy and scipy each bundle one; elsewhere an empty list)."""
-    if not sys.platform.startswith("linux"):
-        return []
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as fh:
-            paths = sorted({ln.split()[-1] for ln in fh
-                            if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
-    except OSError:
-        return []
-    out = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for set_name, get_name in _BLAS_SYMBOLS:
-            setter = getattr(lib, set_name, None)
-            getter = getattr(lib, get_name, None)
-            if setter is not None and getter is not None:
-                setter.argtypes, setter.restype = [ctypes.c_int], None
-                getter.argtypes, getter.restype = [], ctypes.c_int
-                out.append((setter, getter))
-                break
-    return out
-
-
-@contextlib.contextmanager
-def blas_threads(n: int = 1):
-    """Run with ``n`` BLAS threads, then restore.
-
-    The runs of this package use tiny matrices: OpenBLAS threads gain nothing and spin
-    beside the simulation (a serial run keeps a second core busy, and on a loaded machine
-    runs up to 2x slower). threadpoolctl if installed, else the OpenBLAS libraries mapped
-    into the process.
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        libs = openblas_libraries()
-        before = [get() for _, get in libs]
-        for set_, _ in libs:
-            set_(n)
-        try:
-            yield
-        finally:
-            for (set_, _), k in zip(libs, before, strict=True):
-                set_(k)
-    else:
-        with threadpool_limits(n):
-            yield
+#: one BLAS thread per run (:mod:`smcone.blas`); the names stay exported here
+blas_threads = blas.single_thread
+openblas_libraries = blas.openblas_libraries
 
 
 def _init_worker() -> None:
@@ -99,13 +43,7 @@ def _init_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for any BLAS loaded later
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        for set_, _ in openblas_libraries():
-            set_(1)
-    else:
-        threadpool_limits(1)
+    blas.set_threads(1)
 
 
 def _mp_context():

@@ -1,0 +1,103 @@
+"""One BLAS thread while smcone computes: its matrices are tiny (n <= 12).
+
+OpenBLAS (numpy and scipy each bundle one) starts a thread per core and, after each call,
+keeps them spinning for a while. On this package's matrices they gain nothing, and beside
+a simulation they take the other core: on a 2-core machine with one other busy process,
+Example 3's 20 s fixed-step run took 26.5 ms with the default threads and 12.6 ms with
+one (compiled path, best of 7, 2026-12-23; the spinning threads steal the loop's core).
+The thread count is a pool setting, not part of any result: OpenBLAS splits a product
+over blocks of its output, so every number is the same with one thread or many.
+
+:func:`single_thread` sets one thread for the duration of a ``with`` block and restores
+the previous counts; :func:`smcone.build.run` and the simulators of
+:data:`smcone.simulators.SIMULATORS` run inside it, and the experiment layer's workers
+set it once (:mod:`smcone.jobs`). threadpoolctl is used where installed; otherwise the
+OpenBLAS libraries mapped into the process are found in ``/proc/self/maps`` (Linux;
+elsewhere nothing is changed).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import sys
+from collections.abc import Callable, Iterator
+
+__all__ = ["openblas_libraries", "single_thread", "set_threads"]
+
+_SYMBOLS = (("openblas_set_num_threads", "openblas_get_num_threads"),
+            ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+            ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+            ("openblas_set_num_threads64_", "openblas_get_num_threads64_"))
+
+Pair = tuple[Callable[[int], None], Callable[[], int]]
+#: path -> (set, get) of an OpenBLAS already opened (None: a library without the symbols)
+_OPENED: dict[str, Pair | None] = {}
+
+
+def _open(path: str) -> Pair | None:
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError:
+        return None
+    for set_name, get_name in _SYMBOLS:
+        setter = getattr(lib, set_name, None)
+        getter = getattr(lib, get_name, None)
+        if setter is not None and getter is not None:
+            setter.argtypes, setter.restype = [ctypes.c_int], None
+            getter.argtypes, getter.restype = [], ctypes.c_int
+            return setter, getter
+    return None
+
+
+def openblas_libraries() -> list[Pair]:
+    """(set, get) thread-count functions of every OpenBLAS mapped into this process
+    (Linux; elsewhere an empty list). Each library is opened once per process."""
+    if not sys.platform.startswith("linux"):
+        return []
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = sorted({ln.split()[-1] for ln in fh
+                            if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        if path not in _OPENED:
+            _OPENED[path] = _open(path)
+        pair = _OPENED[path]
+        if pair is not None:
+            out.append(pair)
+    return out
+
+
+def set_threads(n: int) -> None:
+    """Set every BLAS pool of this process to ``n`` threads (for good: a worker's set-up)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        for set_, _ in openblas_libraries():
+            set_(n)
+    else:
+        threadpool_limits(n)
+
+
+@contextlib.contextmanager
+def single_thread(n: int = 1) -> Iterator[None]:
+    """Run the block with ``n`` BLAS threads (default one), then restore the counts."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        libs = openblas_libraries()
+        before = [get() for _, get in libs]
+        changed = [(set_, k) for (set_, _), k in zip(libs, before, strict=True) if k != n]
+        for set_, _ in changed:
+            set_(n)
+        try:
+            yield
+        finally:
+            for set_, k in changed:
+                set_(k)
+    else:
+        with threadpool_limits(n):
+            yield
