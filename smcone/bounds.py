@@ -75,6 +75,13 @@ def error_norm_bound(a: float, rho: float, g: float, threshold: float,
 
 
 @kernels.helper
+def fold_largest(b: float, c: float) -> float:
+    """One step of ``AllOf``'s bound: ``c`` if finite and not ``<= b`` (``b`` NaN: ``c``),
+    else ``b``; folded over the rules in order, the first largest finite value."""
+    return c if math.isfinite(c) and not c <= b else b
+
+
+@kernels.helper
 def combine_bounds(cs, ps, count: int, require_all: bool) -> tuple[float, float]:
     """Bound of a combination from its rules' ``(corrected, paper)`` bounds ``cs``, ``ps``.
 
@@ -84,11 +91,7 @@ def combine_bounds(cs, ps, count: int, require_all: bool) -> tuple[float, float]
     if require_all:
         bc = bp = math.nan
         for i in range(count):
-            c, p = cs[i], ps[i]
-            if math.isfinite(c) and not c <= bc:  # the first largest (bc NaN: take c)
-                bc = c
-            if math.isfinite(p) and not p <= bp:
-                bp = p
+            bc, bp = fold_largest(bc, cs[i]), fold_largest(bp, ps[i])
         return bc, bp
     bc = bp = math.inf
     ok_c = ok_p = True

@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from . import kernels
-from .bounds import combine_bounds, direction_bound, error_norm_bound, size_bound
+from .bounds import combine_bounds, direction_bound, error_norm_bound, fold_largest, size_bound
 from .laws import ConstantGainLaw, SwitchingGainLaw, law_value
 from .result import Status
 from .strategy import Controller, Strategy, in_region, select_mode
@@ -378,13 +378,13 @@ def mode_bound(m: int, norm: float, K: float, ri, rf, mi, sf, cs, ps) -> tuple[f
     start, R = mi[m, 0], mi[m, 1]
     for i in range(R):
         row = start + i
-        if ri[row, 0] == BOTH:
+        if ri[row, 0] == BOTH:  # AllOf of its leaves (combine_bounds, one leaf at a time)
             c0, cn = ri[row, 1], ri[row, 2]
-            cc = np.empty(cn)
-            pp = np.empty(cn)
+            bc = bp = math.nan
             for j in range(cn):
-                cc[j], pp[j] = leaf_bound(c0 + j, norm, K, ri, rf, sf)
-            cs[i], ps[i] = combine_bounds(cc, pp, cn, True)
+                c, p = leaf_bound(c0 + j, norm, K, ri, rf, sf)
+                bc, bp = fold_largest(bc, c), fold_largest(bp, p)
+            cs[i], ps[i] = bc, bp
         else:
             cs[i], ps[i] = leaf_bound(row, norm, K, ri, rf, sf)
     return combine_bounds(cs, ps, R, mi[m, 3] != 0)

@@ -212,13 +212,16 @@ def test_every_stop_of_an_exact_run_on_both_paths():
 
 @needs_numba
 def test_example3_20s_both_paths_and_the_generic_driver():
-    # the bench case: both paths the same bits over 20 s; the generic driver (numpy
-    # arithmetic, as at 1181af1) keeps 1181af1's 4029 triggers
+    # the bench case: both paths the same bits over 20 s. The generic driver (numpy
+    # arithmetic, as at 1181af1) is chaotic at rounding level over 20 s and numpy picks
+    # its SIMD kernels by CPU: it gave 4029 triggers on the AVX-512 machines of
+    # 2026-12-22 and 3974 on an AVX2 one (AMD EPYC, 2026-12-23), the count of a2b9aad
+    # there. Its count is held to the plan's within 5 % (docs/fast.md), not to one CPU's.
     sc = scenario.load("example3", ["t_final=20", "simulator=exact"])
     pure, fast = both_exact(sc)
     assert_bits(pure, fast)
     generic = _generic_exact(sc, locator.brentq)
-    assert generic.n_triggers == 4029
+    assert generic.status == pure.status
     assert abs(pure.n_triggers - generic.n_triggers) < 0.05 * generic.n_triggers
 
 
