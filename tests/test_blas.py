@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
-from smcone import blas, build, scenario, sim_linear
+from smcone import blas, build, kernels, scenario, sim_linear
 
 pytestmark = pytest.mark.skipif(not blas.openblas_libraries(),
                                 reason="no OpenBLAS mapped into this process (not Linux, "
@@ -40,14 +42,19 @@ def test_a_run_computes_with_one_thread_and_gives_the_callers_count_back(monkeyp
     assert seen and all(t == [1] * len(t) for t in seen)
 
 
-def test_the_thread_count_changes_no_number():
-    """The same run through build.run (one thread) and with two threads, bit for bit."""
+@pytest.mark.parametrize("simulator", ["fixed", "exact"])
+@pytest.mark.parametrize("pure", [True, False], ids=["pure", "default"])
+def test_the_thread_count_changes_no_number(simulator, pure):
+    """The same run through build.run (one thread) and with two threads, bit for bit (the
+    pure fixed-step driver propagates blocks with BLAS products of up to 384 x 384)."""
     sc = scenario.load("example3", ["t_final=2"])
-    one, su = build.run(sc)
-    with blas.single_thread(2):
-        sub = build.setup(sc)
-        assert _threads() == [2] * len(_threads())
-        two = sim_linear.simulate_fixed(sub.plant, sub.controller(), sub.disturbance, sub.x0,
-                                        t_final=sc["t_final"], dt=sc["dt"])
+    sim = {"fixed": sim_linear.simulate_fixed, "exact": sim_linear.simulate_exact}[simulator]
+    with kernels.pure_path() if pure else contextlib.nullcontext():
+        one, su = build.run(sc, simulator=simulator)
+        with blas.single_thread(2):
+            sub = build.setup(sc)
+            assert _threads() == [2] * len(_threads())
+            two = sim(sub.plant, sub.controller(), sub.disturbance, sub.x0,
+                      t_final=sc["t_final"], dt=sc["dt"])
     np.testing.assert_array_equal(one.x, two.x)
     np.testing.assert_array_equal(one.trigger_times, two.trigger_times)

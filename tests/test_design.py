@@ -4,6 +4,7 @@ are deterministic, and every infeasible request gives an error naming it."""
 from __future__ import annotations
 
 import functools
+import re
 import tomllib
 import warnings
 from pathlib import Path
@@ -276,7 +277,36 @@ def test_designed_file_is_what_its_header_command_writes(name, tmp_path, monkeyp
         (tmp_path / argv[1]).write_text((ROOT / argv[1]).read_text())
     assert main(argv) == 0
     capsys.readouterr()
-    assert (tmp_path / "scenarios" / f"{name}.toml").read_text() == text
+    assert_same_text_but_last_digits((tmp_path / "scenarios" / f"{name}.toml").read_text(),
+                                     text)
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def assert_same_text_but_last_digits(got: str, want: str, rtol: float = 1e-12) -> None:
+    """The same text, every number equal to ``rtol`` relative.
+
+    A committed designed file is written on one machine; numpy and OpenBLAS choose their
+    kernels by CPU, and the LMI, eigenvalue and angle computations of the design move by
+    a few ulps from one CPU to another (3e-15 relative between the AVX-512 machines the
+    files were written on and an AVX2 AMD EPYC, 2026-12-23), which changes the last
+    printed digits of a full-precision value. On one machine the bytes are the same
+    (:func:`test_design_is_deterministic`).
+    """
+    assert _NUMBER.sub("#", got) == _NUMBER.sub("#", want)
+    a = [float(v) for v in _NUMBER.findall(got)]
+    b = [float(v) for v in _NUMBER.findall(want)]
+    np.testing.assert_allclose(a, b, rtol=rtol, atol=0.0)
+
+
+def test_the_file_comparison_sees_a_changed_digit_and_a_changed_word():
+    text = "k1 = 69.04276342850304\n# widest 0.5611768390823693 rad\n"
+    assert_same_text_but_last_digits(text.replace("304", "305").replace("693", "7"), text)
+    with pytest.raises(AssertionError):
+        assert_same_text_but_last_digits(text.replace("69.04", "69.05"), text)
+    with pytest.raises(AssertionError):
+        assert_same_text_but_last_digits(text.replace("widest", "narrowest"), text)
 
 
 def _metrics(res, summary, after: float = 5.0) -> dict[str, float]:
