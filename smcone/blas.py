@@ -5,11 +5,12 @@ keeps them spinning for a while. On this package's matrices they gain nothing, a
 a simulation they take the other core: on a 2-core machine with one other busy process,
 Example 3's 20 s fixed-step run took 26.5 ms with the default threads and 12.6 ms with
 one (compiled path, best of 7, 2026-12-23; the spinning threads steal the loop's core).
-The thread count is a pool setting, not part of any result: OpenBLAS splits a product
-over blocks of its output, so every number is the same with one thread or many.
+The count is a pool setting, not part of a result on these sizes: both linear
+simulators on both paths give the same bits with one thread and with two
+(``tests/test_blas.py``).
 
 :func:`single_thread` sets one thread for the duration of a ``with`` block and restores
-the previous counts; :func:`smcone.build.run` and the simulators of
+the previous counts (:func:`threads` any number); :func:`smcone.build.run` and the simulators of
 :data:`smcone.simulators.SIMULATORS` run inside it, and the experiment layer's workers
 set it once (:mod:`smcone.jobs`). threadpoolctl is used where installed; otherwise the
 OpenBLAS libraries mapped into the process are found in ``/proc/self/maps`` (Linux;
@@ -23,7 +24,7 @@ import ctypes
 import sys
 from collections.abc import Callable, Iterator
 
-__all__ = ["openblas_libraries", "single_thread", "set_threads"]
+__all__ = ["openblas_libraries", "single_thread", "threads", "set_threads"]
 
 _SYMBOLS = (("openblas_set_num_threads", "openblas_get_num_threads"),
             ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
@@ -82,9 +83,14 @@ def set_threads(n: int) -> None:
         threadpool_limits(n)
 
 
+def single_thread() -> contextlib.AbstractContextManager[None]:
+    """Run the block with one BLAS thread, then restore the counts (:func:`threads`)."""
+    return threads(1)
+
+
 @contextlib.contextmanager
-def single_thread(n: int = 1) -> Iterator[None]:
-    """Run the block with ``n`` BLAS threads (default one), then restore the counts."""
+def threads(n: int) -> Iterator[None]:
+    """Run the block with ``n`` BLAS threads, then restore the counts."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:

@@ -19,7 +19,7 @@ def _threads() -> list[int]:
 
 
 def test_single_thread_sets_one_and_restores_the_callers_count():
-    with blas.single_thread(2):
+    with blas.threads(2):
         assert _threads() == [2] * len(_threads())
         with blas.single_thread():
             assert _threads() == [1] * len(_threads())
@@ -36,7 +36,7 @@ def test_a_run_computes_with_one_thread_and_gives_the_callers_count_back(monkeyp
 
     monkeypatch.setattr(sim_linear, "simulate_fixed", spy)
     sc = scenario.load("example3", ["t_final=0.2"])
-    with blas.single_thread(2):
+    with blas.threads(2):
         build.run(sc)
         assert _threads() == [2] * len(_threads())
     assert seen and all(t == [1] * len(t) for t in seen)
@@ -51,7 +51,7 @@ def test_the_thread_count_changes_no_number(simulator, pure):
     sim = {"fixed": sim_linear.simulate_fixed, "exact": sim_linear.simulate_exact}[simulator]
     with kernels.pure_path() if pure else contextlib.nullcontext():
         one, su = build.run(sc, simulator=simulator)
-        with blas.single_thread(2):
+        with blas.threads(2):
             sub = build.setup(sc)
             assert _threads() == [2] * len(_threads())
             two = sim(sub.plant, sub.controller(), sub.disturbance, sub.x0,

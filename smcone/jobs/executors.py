@@ -34,7 +34,7 @@ __all__ = ["run_tasks", "run_all", "run_journaled", "Journaled", "Progress", "bl
 
 # -- BLAS threads --------------------------------------------------------------------------
 #: one BLAS thread per run (:mod:`smcone.blas`); the names stay exported here
-blas_threads = blas.single_thread
+blas_threads = blas.threads
 openblas_libraries = blas.openblas_libraries
 
 
