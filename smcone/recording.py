@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import json
 import math
 import os
@@ -222,15 +223,47 @@ def recording_id_for(result: SimResult, scenario: Mapping[str, Any] | None = Non
     return f"{_slug(name)}-{_slug(result.strategy)}-{_slug(result.simulator)}-{digest}"
 
 
-def _send_scalars(rec: rr.RecordingStream, entity: str, t_ns: np.ndarray, values: np.ndarray,
-                  chunk_rows: int) -> None:
-    """``send_columns`` of one scalar series, ``chunk_rows`` rows at a time."""
-    values = np.asarray(values, dtype=float).reshape(-1)
-    if values.shape != t_ns.shape:
-        raise ValueError(f"{entity}: {values.size} values for {t_ns.size} times")
-    for i in range(0, len(t_ns), chunk_rows):
-        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t_ns[i:i + chunk_rows])],
-                         columns=rr.Scalars.columns(scalars=values[i:i + chunk_rows]))
+class _TimeIndex:
+    """The ``sim_time`` column of one time grid, cut into ``chunk_rows`` pieces once.
+
+    Every series on the grid is sent with the same :class:`rerun.TimeColumn` pieces and
+    list offsets (one scalar per row), so they are converted to arrow once per grid, not
+    once per series.
+    """
+
+    def __init__(self, t_ns: np.ndarray, chunk_rows: int) -> None:
+        t_ns = np.asarray(t_ns).reshape(-1)
+        self.n = len(t_ns)
+        #: (rows, their TimeColumn, list offsets 0..len(rows)) per piece
+        self.parts = [(slice(i, i + chunk_rows),
+                       rr.TimeColumn(TIMELINE, duration=t_ns[i:i + chunk_rows]),
+                       np.arange(min(chunk_rows, self.n - i) + 1, dtype=np.int32))
+                      for i in range(0, self.n, chunk_rows)]
+
+
+_SCALARS = rr.Scalars.descriptor_scalars()
+
+
+def _send_scalars(rec: rr.RecordingStream, entity: str, index: _TimeIndex,
+                  values: np.ndarray) -> None:
+    """``send_columns`` of one scalar series on ``index``, one call per piece of it.
+
+    The column is the one ``rr.Scalars.columns(scalars=values)`` builds (one value per
+    row), made from the index's shared offsets.
+    """
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    if values.size != index.n:
+        raise ValueError(f"{entity}: {values.size} values for {index.n} times")
+    for rows, time_column, offsets in index.parts:
+        rec.send_columns(entity, indexes=[time_column], columns=[rr.ComponentColumn(
+            _SCALARS, rr.components.ScalarBatch(values[rows]), offsets=offsets)])
+
+
+def _rgba32(color: list[int]) -> np.ndarray:
+    """One opaque RGB colour as rerun stores it (``0xRRGGBBAA``, uint32): the value
+    ``colors=[color]`` converts to, without the per-call conversion."""
+    r, g, b = (int(c) for c in color)
+    return np.array([(r << 24) | (g << 16) | (b << 8) | 0xFF], dtype=np.uint32)
 
 
 def _line_style(rec: rr.RecordingStream, entity: str, color: list[int], name: str, *,
@@ -239,14 +272,16 @@ def _line_style(rec: rr.RecordingStream, entity: str, color: list[int], name: st
     kwargs: dict[str, Any] = {}
     if step:
         kwargs["interpolation_mode"] = rr.components.InterpolationMode.StepAfter
-    rec.log(entity, rr.SeriesLines(colors=[color], widths=[width], names=[name],
-                                   aggregation_policy=AGGREGATION, **kwargs), static=True)
+    rec.log(entity, rr.SeriesLines(colors=_rgba32(color), widths=np.array([width], np.float32),
+                                   names=[name], aggregation_policy=AGGREGATION, **kwargs),
+            static=True)
 
 
 def _point_style(rec: rr.RecordingStream, entity: str, color: list[int], name: str, *,
                  marker: str = "cross", size: float = 4.0) -> None:
-    rec.log(entity, rr.SeriesPoints(colors=[color], markers=[marker], marker_sizes=[size],
-                                    names=[name]), static=True)
+    rec.log(entity, rr.SeriesPoints(colors=_rgba32(color), markers=[marker],
+                                    marker_sizes=np.array([size], np.float32), names=[name]),
+            static=True)
 
 
 def _trigger_indices(result: SimResult) -> np.ndarray:
@@ -443,7 +478,9 @@ def build_blueprint(result: SimResult, *, world: bool | None = None) -> rrb.Blue
 # ---------------------------------------------------------------------------- logging
 
 
+@functools.lru_cache(maxsize=1)
 def _smcone_version() -> str:
+    """The installed smcone's version (read from its metadata once per process)."""
     try:
         from importlib.metadata import PackageNotFoundError, version
 
@@ -479,113 +516,142 @@ def _log_info(rec: rr.RecordingStream, result: SimResult, scenario: Mapping[str,
 
 def _log_series(rec: rr.RecordingStream, result: SimResult, t_ns: np.ndarray,
                 chunk_rows: int) -> None:
-    x = np.asarray(result.x, dtype=float).reshape(len(result.t), -1)
-    for j, name in enumerate(result.state_names):
-        entity = f"/states/{_slug(name)}"
-        _line_style(rec, entity, _STATE_COLORS[j % len(_STATE_COLORS)], name)
-        _send_scalars(rec, entity, t_ns, x[:, j], chunk_rows)
+    """Every full-rate series and its static line style.
 
-    _line_style(rec, "/input/u", _C_U, "u", step=True)
-    _send_scalars(rec, "/input/u", t_ns, result.u, chunk_rows)
-    _line_style(rec, "/input/d", _C_D, "d")
-    _send_scalars(rec, "/input/d", t_ns, result.d, chunk_rows)
+    The data go first, all of it, so the file sink's encoder is busy with them while the
+    styles (and everything after) are built here.
+    """
+    grid = _TimeIndex(t_ns, chunk_rows)
+    ends = _TimeIndex(t_ns[[0, -1]], chunk_rows)
+    x = np.asarray(result.x, dtype=float).reshape(len(result.t), -1)
+    # (entity, time index, values, colour, name, line width, step interpolation)
+    lines: list[tuple[str, _TimeIndex, Any, list[int], str, float, bool]] = [
+        (f"/states/{_slug(name)}", grid, x[:, j], _STATE_COLORS[j % len(_STATE_COLORS)], name,
+         1.5, False) for j, name in enumerate(result.state_names)]
+    lines += [("/input/u", grid, result.u, _C_U, "u", 1.5, True),
+              ("/input/d", grid, result.d, _C_D, "d", 1.5, False)]
     u_lim = _u_limit(result)
     if u_lim is not None:
-        ends = t_ns[[0, -1]]
-        for entity, sign, name in (("/input/u_max", 1.0, "+max|u|"),
-                                   ("/input/u_min", -1.0, "−max|u|")):
-            _line_style(rec, entity, _C_U_LIMIT, name, width=2.0)
-            _send_scalars(rec, entity, ends, np.full(2, sign * u_lim), chunk_rows)
-
-    for entity, values, color, name in (("/sliding/s", result.s, _C_S, "s"),
-                                        ("/sliding/s_hat", result.s_hat, _C_S_HAT, "ŝ"),
-                                        ("/sliding/s_check", result.s_check, _C_S_CHECK, "š")):
-        _line_style(rec, entity, color, name)
-        _send_scalars(rec, entity, t_ns, values, chunk_rows)
-    ends = t_ns[[0, -1]]
-    for entity, sign, name in (("/sliding/band_upper", 1.0, "+δ"),
-                               ("/sliding/band_lower", -1.0, "−δ")):
-        _line_style(rec, entity, _C_BAND, name, width=1.0)
-        _send_scalars(rec, entity, ends, np.full(2, sign * result.delta), chunk_rows)
-
-    _line_style(rec, "/cone/in_D", _C_IN_D, "x ∈ D", step=True)
-    _send_scalars(rec, "/cone/in_D", t_ns, result.in_cone.astype(float), chunk_rows)
-    _line_style(rec, "/cone/in_D_star", _C_IN_D_STAR, "x ∈ D*", step=True)
-    _send_scalars(rec, "/cone/in_D_star", t_ns, result.in_practical_cone.astype(float), chunk_rows)
-
+        lines += [("/input/u_max", ends, np.full(2, u_lim), _C_U_LIMIT, "+max|u|", 2.0, False),
+                  ("/input/u_min", ends, np.full(2, -u_lim), _C_U_LIMIT, "−max|u|", 2.0, False)]
+    lines += [("/sliding/s", grid, result.s, _C_S, "s", 1.5, False),
+              ("/sliding/s_hat", grid, result.s_hat, _C_S_HAT, "ŝ", 1.5, False),
+              ("/sliding/s_check", grid, result.s_check, _C_S_CHECK, "š", 1.5, False),
+              ("/sliding/band_upper", ends, np.full(2, result.delta), _C_BAND, "+δ", 1.0, False),
+              ("/sliding/band_lower", ends, np.full(2, -result.delta), _C_BAND, "−δ", 1.0, False),
+              ("/cone/in_D", grid, result.in_cone.astype(float), _C_IN_D, "x ∈ D", 1.5, True),
+              ("/cone/in_D_star", grid, result.in_practical_cone.astype(float), _C_IN_D_STAR,
+               "x ∈ D*", 1.5, True)]
     series, thrusts = _vehicle_series(result)
-    for j, (entity, name, values) in enumerate(series + thrusts):
-        _line_style(rec, entity, _STATE_COLORS[j % len(_STATE_COLORS)] if j < len(series)
-                    else _RULE_COLORS[(j - len(series)) % len(_RULE_COLORS)], name)
-        _send_scalars(rec, entity, t_ns, values, chunk_rows)
+    lines += [(entity, grid, values, _STATE_COLORS[j % len(_STATE_COLORS)] if j < len(series)
+               else _RULE_COLORS[(j - len(series)) % len(_RULE_COLORS)], name, 1.5, False)
+              for j, (entity, name, values) in enumerate(series + thrusts)]
+    for entity, index, values, *_ in lines:
+        _send_scalars(rec, entity, index, values)
+    for entity, _, _, color, name, width, step in lines:
+        _line_style(rec, entity, color, name, width=width, step=step)
 
 
 def _log_triggers(rec: rr.RecordingStream, result: SimResult, chunk_rows: int) -> None:
+    """The trigger instants: one lane per rule, ``s`` and ``u`` at each trigger, the
+    inter-event times and bounds, the ``/events`` text log; then their static styles."""
     tt = np.asarray(result.trigger_times, dtype=float)
     m = len(tt)
+    lanes = _rule_lanes(result)
+    if m:
+        _send_trigger_data(rec, result, tt, lanes, chunk_rows)
     _point_style(rec, "/sliding/s_at_trigger", _C_TRIGGER, "trigger")
     _point_style(rec, "/input/u_at_trigger", _C_TRIGGER, "trigger")
     _point_style(rec, "/inter_event/time", _C_IET, "t_{i+1} − t_i", marker="circle", size=3.0)
     _line_style(rec, "/inter_event/bound", _C_BOUND, "bound", step=True)
     _line_style(rec, "/inter_event/bound_paper", _C_BOUND_PAPER, "bound (paper)", step=True,
                 width=1.0)
-    lanes = _rule_lanes(result)
     for j, rule in enumerate(lanes):
         _point_style(rec, f"/triggers/{_slug(rule)}", _RULE_COLORS[j % len(_RULE_COLORS)], rule,
                      marker="circle", size=1.5)
-    if m == 0:
-        return
+
+
+def _send_trigger_data(rec: rr.RecordingStream, result: SimResult, tt: np.ndarray,
+                       lanes: list[str], chunk_rows: int) -> None:
+    """The time-varying part of :func:`_log_triggers` (``len(tt) >= 1``)."""
+    m = len(tt)
     tt_ns = to_ns(tt)
+    at_triggers = _TimeIndex(tt_ns, chunk_rows)
     rules = np.asarray(result.trigger_rule).astype(str)
     for j, rule in enumerate(lanes):
         sel = rules == rule
         # Lanes top-down in order of first appearance: value len(lanes) - j.
-        _send_scalars(rec, f"/triggers/{_slug(rule)}", tt_ns[sel],
-                      np.full(int(sel.sum()), float(len(lanes) - j)), chunk_rows)
+        _send_scalars(rec, f"/triggers/{_slug(rule)}", _TimeIndex(tt_ns[sel], chunk_rows),
+                      np.full(int(sel.sum()), float(len(lanes) - j)))
     idx = _trigger_indices(result)
     s_at = np.interp(tt, result.t, result.s)
-    _send_scalars(rec, "/sliding/s_at_trigger", tt_ns, s_at, chunk_rows)
-    _send_scalars(rec, "/input/u_at_trigger", tt_ns, np.asarray(result.u)[idx], chunk_rows)
+    _send_scalars(rec, "/sliding/s_at_trigger", at_triggers, s_at)
+    _send_scalars(rec, "/input/u_at_trigger", at_triggers, np.asarray(result.u)[idx])
 
     iet = np.diff(tt)
     if m > 1:
-        _send_scalars(rec, "/inter_event/time", tt_ns[:-1], iet, chunk_rows)
+        _send_scalars(rec, "/inter_event/time", _TimeIndex(tt_ns[:-1], chunk_rows), iet)
     for entity, bound in (("/inter_event/bound", result.trigger_bound),
                           ("/inter_event/bound_paper", result.trigger_bound_paper)):
         bound = np.asarray(bound, dtype=float)
         ok = np.isfinite(bound)
-        if ok.any():
-            _send_scalars(rec, entity, tt_ns[ok], bound[ok], chunk_rows)
+        if ok.all():
+            _send_scalars(rec, entity, at_triggers, bound)
+        elif ok.any():
+            _send_scalars(rec, entity, _TimeIndex(tt_ns[ok], chunk_rows), bound[ok])
 
-    since = np.concatenate([[np.nan], iet])
-    until = np.concatenate([iet, [np.nan]])
+    texts, levels = _event_texts(result, tt, iet)
+    for rows, time_column, _ in at_triggers.parts:
+        rec.send_columns("/events", indexes=[time_column],
+                         columns=rr.TextLog.columns(text=texts[rows], level=levels[rows]))
+
+
+def _event_texts(result: SimResult, tt: np.ndarray, iet: np.ndarray) -> tuple[list[str],
+                                                                                list[str]]:
+    """The ``/events`` line and level of each trigger.
+
+    ``#i t=... s  rule=...  mode=...  Δt_prev=...  Δt_next=...  bound=...`` (plus
+    ``  (delayed by min dwell)`` and level WARN where the dwell delayed it, else INFO).
+    Built with one ``str.format`` per line over Python lists; the inter-event times are
+    formatted once (``Δt_next`` of trigger i is ``Δt_prev`` of trigger i + 1).
+    """
+    m = len(tt)
     dwell = np.asarray(result.trigger_dwell, dtype=bool)
     if dwell.shape != (m,):
         dwell = np.zeros(m, dtype=bool)
-    # Built from Python lists in comprehensions (thousands of triggers: no per-item calls).
-    prev, nxt, bnd = (_fmt_all(v) for v in (since, until,
-                                             np.asarray(result.trigger_bound, dtype=float)))
-    rules, modes, dw = (np.asarray(result.trigger_rule).tolist(),
-                        np.asarray(result.trigger_mode).tolist(), dwell.tolist())
-    texts = [f"#{i} t={ti:.6f} s  rule={ru}  mode={mo}  Δt_prev={pv}  Δt_next={nx}  bound={bo}"
-             + ("  (delayed by min dwell)" if dl else "")
-             for i, (ti, ru, mo, pv, nx, bo, dl) in
-             enumerate(zip(tt.tolist(), rules, modes, prev, nxt, bnd, dw, strict=True))]
-    levels = ["WARN" if dl else "INFO" for dl in dw]
-    for i in range(0, m, chunk_rows):
-        rec.send_columns("/events",
-                         indexes=[rr.TimeColumn(TIMELINE, duration=tt_ns[i:i + chunk_rows])],
-                         columns=rr.TextLog.columns(text=texts[i:i + chunk_rows],
-                                                    level=levels[i:i + chunk_rows]))
-
-
-def _fmt(v: float) -> str:
-    return "—" if not math.isfinite(v) else f"{v:.6g} s"
+    gaps = _fmt_all(iet)
+    texts = list(map("#{} t={:.6f} s  rule={}  mode={}  Δt_prev={}  Δt_next={}  bound={}".format,
+                     range(m), tt.tolist(), np.asarray(result.trigger_rule).tolist(),
+                     np.asarray(result.trigger_mode).tolist(), ["—", *gaps], [*gaps, "—"],
+                     _fmt_all(np.asarray(result.trigger_bound, dtype=float))))
+    levels = ["INFO"] * m
+    for i in np.flatnonzero(dwell).tolist():
+        texts[i] += "  (delayed by min dwell)"
+        levels[i] = "WARN"
+    return texts, levels
 
 
 def _fmt_all(values: np.ndarray) -> list[str]:
-    """:func:`_fmt` of every entry."""
-    return [f"{v:.6g} s" if v - v == 0.0 else "—" for v in values.tolist()]
+    """``"{v:.6g} s"`` of every entry, ``"—"`` where it is not finite.
+
+    Where the values repeat (inter-event times on a fixed grid take a few dozen values),
+    each distinct value is formatted once.
+    """
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.size == 0:
+        return []
+    uniq, inverse = np.unique(values, return_inverse=True)
+    if 4 * len(uniq) > len(values):
+        out = list(map("{:.6g} s".format, values.tolist()))
+        bad = np.flatnonzero(~np.isfinite(values)).tolist()
+    else:
+        out = list(map("{:.6g} s".format, uniq.tolist()))
+        bad = np.flatnonzero(~np.isfinite(uniq)).tolist()
+    for i in bad:
+        out[i] = "—"
+    if len(out) < len(values):
+        out = [out[i] for i in inverse.reshape(-1).tolist()]
+    return out
 
 
 # mujoco.mjtGeom values (stable across MuJoCo versions).
@@ -723,9 +789,11 @@ def _log_world(rec: rr.RecordingStream, result: SimResult, model: Any,
         if lim.any():
             lo, hi = m.actuator_forcerange[rotors, 0], m.actuator_forcerange[rotors, 1]
             force[:, lim] = np.clip(force[:, lim], lo[lim], hi[lim])
-    for k, i in enumerate(sel):
-        d.qpos[:] = qpos[i]
-        if thrust_ok and not plain:
+    # The views of d's buffers are taken once (an attribute read makes a new array).
+    d_qpos, root_xpos, root_xquat = d.qpos, d.xpos[root], d.xquat[root]
+    if thrust_ok and not plain:
+        for k, i in enumerate(sel.tolist()):
+            d_qpos[:] = qpos[i]
             if qvel.shape == (n, m.nv):
                 d.qvel[:] = qvel[i]
             d.act[:] = act[i]
@@ -733,19 +801,24 @@ def _log_world(rec: rr.RecordingStream, result: SimResult, model: Any,
             d.ctrl[rotors] = act[i, adr]
             mujoco.mj_forward(m, d)
             force[k] = d.actuator_force[rotors]
-        else:
-            mujoco.mj_kinematics(m, d)
-        pos[k] = d.xpos[root]
-        quat[k] = d.xquat[root]
+            pos[k] = root_xpos
+            quat[k] = root_xquat
+    else:
+        kinematics = mujoco.mj_kinematics
+        for k, q in enumerate(qpos[sel]):
+            d_qpos[:] = q
+            kinematics(m, d)
+            pos[k] = root_xpos
+            quat[k] = root_xquat
     quat_xyzw = _wxyz_to_xyzw(quat)
     t_ns = to_ns(result.t[sel])
-    for i in range(0, len(sel), chunk_rows):
-        index = [rr.TimeColumn(TIMELINE, duration=t_ns[i:i + chunk_rows])]
-        rec.send_columns("/world/quadrotor", indexes=index,
-                         columns=rr.Transform3D.columns(translation=pos[i:i + chunk_rows],
-                                                        quaternion=quat_xyzw[i:i + chunk_rows]))
-        rec.send_columns("/world/follow", indexes=index,
-                         columns=rr.Transform3D.columns(translation=pos[i:i + chunk_rows]))
+    frames = _TimeIndex(t_ns, chunk_rows)
+    for rows, time_column, _ in frames.parts:
+        rec.send_columns("/world/quadrotor", indexes=[time_column],
+                         columns=rr.Transform3D.columns(translation=pos[rows],
+                                                        quaternion=quat_xyzw[rows]))
+        rec.send_columns("/world/follow", indexes=[time_column],
+                         columns=rr.Transform3D.columns(translation=pos[rows]))
     rec.log("/world/follow", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("/world/trajectory", rr.LineStrips3D([pos], colors=[_C_TRAJ], radii=[0.005]),
             static=True)
@@ -782,7 +855,7 @@ def _log_world(rec: rr.RecordingStream, result: SimResult, model: Any,
     if skipped:
         notes.append(f"3D: geoms not drawn (unsupported type): {', '.join(skipped)}")
     if thrust_ok:
-        _log_thrust(rec, m, d, rotors, root, force, t_ns, chunk_rows, notes)
+        _log_thrust(rec, m, d, rotors, root, force, frames, notes)
 
 
 def _rotor_actuators(m: Any, in_subtree: Any) -> list[int]:
@@ -800,7 +873,7 @@ def _rotor_actuators(m: Any, in_subtree: Any) -> list[int]:
 
 
 def _log_thrust(rec: rr.RecordingStream, m: Any, d: Any, rotors: list[int], root: int,
-                force: np.ndarray, t_ns: np.ndarray, chunk_rows: int, notes: list[str]) -> None:
+                force: np.ndarray, frames: _TimeIndex, notes: list[str]) -> None:
     """One arrow per rotor at its site, along its thrust axis, length ∝ thrust.
 
     ``d`` holds the kinematics at ``qpos0``; origins and axes are expressed in the root
@@ -833,9 +906,9 @@ def _log_thrust(rec: rr.RecordingStream, m: Any, d: Any, rotors: list[int], root
                                             radii=[0.006], labels=names, show_labels=False),
             static=True)
     n_rot = len(rotors)
-    for i in range(0, len(t_ns), chunk_rows):
-        v = vectors[i:i + chunk_rows]
-        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t_ns[i:i + chunk_rows])],
+    for rows, time_column, _ in frames.parts:
+        v = vectors[rows]
+        rec.send_columns(entity, indexes=[time_column],
                          columns=rr.Arrows3D.columns(vectors=v.reshape(-1, 3)).partition(
                              [n_rot] * len(v)))
     notes.append(f"3D: thrust arrows for {', '.join(names)}; {_THRUST_ARROW_M:g} m = "

@@ -264,6 +264,30 @@ class TestContent:
             assert f"mode={res.trigger_mode[i]}" in texts[i]
         assert f"Δt_prev={res.inter_event_times[0]:.6g} s" in texts[1]
 
+    def test_every_event_line_and_level(self, linear_rrd):
+        """Each line in full, written out here per trigger: the synthetic run has triggers
+        delayed by the min dwell (WARN) and bounds that are not finite ("—")."""
+        res, out = linear_rrd
+        tab = _timed(read_rrd(out)["/events"])
+        flat = [[v[0] if isinstance(v, list) else v for v in tab.column(c).to_pylist()]
+                for c in ("TextLog:text", "TextLog:level")]
+        tt, iet = res.trigger_times, np.diff(res.trigger_times)
+
+        def fmt(v: float) -> str:
+            return f"{v:.6g} s" if np.isfinite(v) else "—"
+
+        want, levels = [], []
+        for i, t in enumerate(tt):
+            prev = fmt(iet[i - 1]) if i > 0 else "—"
+            nxt = fmt(iet[i]) if i < len(iet) else "—"
+            line = (f"#{i} t={t:.6f} s  rule={res.trigger_rule[i]}  mode={res.trigger_mode[i]}"
+                    f"  Δt_prev={prev}  Δt_next={nxt}  bound={fmt(res.trigger_bound[i])}")
+            dwell = bool(res.trigger_dwell[i])
+            want.append(line + ("  (delayed by min dwell)" if dwell else ""))
+            levels.append("WARN" if dwell else "INFO")
+        assert res.trigger_dwell.any() and not np.isfinite(res.trigger_bound).all()
+        assert flat == [want, levels]
+
     def test_info_documents(self, linear_rrd):
         data = read_rrd(linear_rrd[1])
         text = data["/info/scenario"].column("TextDocument:text").to_pylist()[0]
