@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -600,7 +601,8 @@ def _send_trigger_data(rec: rr.RecordingStream, result: SimResult, tt: np.ndarra
         elif ok.any():
             _send_scalars(rec, entity, _TimeIndex(tt_ns[ok], chunk_rows), bound[ok])
 
-    texts, levels = _event_texts(result, tt, iet)
+    # As arrow strings: TextLog.columns takes them as they are (a list is copied by str()).
+    texts, levels = (pa.array(v, type=pa.utf8()) for v in _event_texts(result, tt, iet))
     for rows, time_column, _ in at_triggers.parts:
         rec.send_columns("/events", indexes=[time_column],
                          columns=rr.TextLog.columns(text=texts[rows], level=levels[rows]))
@@ -612,7 +614,7 @@ def _event_texts(result: SimResult, tt: np.ndarray, iet: np.ndarray) -> tuple[li
 
     ``#i t=... s  rule=...  mode=...  Δt_prev=...  Δt_next=...  bound=...`` (plus
     ``  (delayed by min dwell)`` and level WARN where the dwell delayed it, else INFO).
-    Built with one ``str.format`` per line over Python lists; the inter-event times are
+    Built with one ``%`` format per line over Python lists; the inter-event times are
     formatted once (``Δt_next`` of trigger i is ``Δt_prev`` of trigger i + 1).
     """
     m = len(tt)
@@ -620,10 +622,10 @@ def _event_texts(result: SimResult, tt: np.ndarray, iet: np.ndarray) -> tuple[li
     if dwell.shape != (m,):
         dwell = np.zeros(m, dtype=bool)
     gaps = _fmt_all(iet)
-    texts = list(map("#{} t={:.6f} s  rule={}  mode={}  Δt_prev={}  Δt_next={}  bound={}".format,
-                     range(m), tt.tolist(), np.asarray(result.trigger_rule).tolist(),
-                     np.asarray(result.trigger_mode).tolist(), ["—", *gaps], [*gaps, "—"],
-                     _fmt_all(np.asarray(result.trigger_bound, dtype=float))))
+    texts = list(map("#%d t=%.6f s  rule=%s  mode=%s  Δt_prev=%s  Δt_next=%s  bound=%s".__mod__,
+                     zip(range(m), tt.tolist(), np.asarray(result.trigger_rule).tolist(),
+                         np.asarray(result.trigger_mode).tolist(), ["—", *gaps], [*gaps, "—"],
+                         _fmt_all(np.asarray(result.trigger_bound, dtype=float)), strict=True)))
     levels = ["INFO"] * m
     for i in np.flatnonzero(dwell).tolist():
         texts[i] += "  (delayed by min dwell)"
@@ -632,7 +634,7 @@ def _event_texts(result: SimResult, tt: np.ndarray, iet: np.ndarray) -> tuple[li
 
 
 def _fmt_all(values: np.ndarray) -> list[str]:
-    """``"{v:.6g} s"`` of every entry, ``"—"`` where it is not finite.
+    """``"%.6g s" % v`` (``f"{v:.6g} s"``) of every entry, ``"—"`` where it is not finite.
 
     Where the values repeat (inter-event times on a fixed grid take a few dozen values),
     each distinct value is formatted once.
@@ -642,10 +644,10 @@ def _fmt_all(values: np.ndarray) -> list[str]:
         return []
     uniq, inverse = np.unique(values, return_inverse=True)
     if 4 * len(uniq) > len(values):
-        out = list(map("{:.6g} s".format, values.tolist()))
+        out = list(map("%.6g s".__mod__, values.tolist()))
         bad = np.flatnonzero(~np.isfinite(values)).tolist()
     else:
-        out = list(map("{:.6g} s".format, uniq.tolist()))
+        out = list(map("%.6g s".__mod__, uniq.tolist()))
         bad = np.flatnonzero(~np.isfinite(uniq)).tolist()
     for i in bad:
         out[i] = "—"
