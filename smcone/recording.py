@@ -347,17 +347,38 @@ def _legend_strip(n_entries: int) -> float:
     return min(0.6, 0.06 + 0.1 * n_entries)
 
 
+def _finite_range(arrays: list[Any]) -> tuple[float, float] | None:
+    """Smallest and largest finite value over all ``arrays``; None if there is none.
+
+    An array whose min and max are both finite has no NaN (it would propagate) and no
+    ±inf (it would be the min or max): only other arrays are filtered, and none is copied
+    into one.
+    """
+    lo, hi = math.inf, -math.inf
+    for a in arrays:
+        v = np.asarray(a, dtype=float)  # any shape: a strided column is not copied
+        if not v.size:
+            continue
+        a_lo, a_hi = float(v.min()), float(v.max())
+        if not (math.isfinite(a_lo) and math.isfinite(a_hi)):
+            v = v[np.isfinite(v)]
+            if not v.size:
+                continue
+            a_lo, a_hi = float(v.min()), float(v.max())
+        lo, hi = min(lo, a_lo), max(hi, a_hi)
+    return (lo, hi) if lo <= hi else None
+
+
 def _y_axis(arrays: list[Any], n_entries: int) -> rrb.ScalarAxis | None:
     """Y range of the finite data plus a strip above it for the legend (top-right corner).
 
     ``None`` (the viewer's automatic range) when there is no finite data or its span
     overflows.
     """
-    vals = np.concatenate([np.asarray(a, dtype=float).reshape(-1) for a in arrays] or [[]])
-    vals = vals[np.isfinite(vals)]
-    if not vals.size:
+    found = _finite_range(arrays)
+    if found is None:
         return None
-    lo, hi = float(vals.min()), float(vals.max())
+    lo, hi = found
     span = hi - lo if hi > lo else max(abs(hi), 1.0)
     f = _legend_strip(n_entries)
     bottom = lo - 0.04 * span
