@@ -13,7 +13,8 @@ and file: all of them; all but the blueprint; the blueprint alone (``save`` with
 close); the ``send_columns`` calls alone. A replay is what rerun costs for exactly this
 content once smcone's Python has built it (conversion to arrow inside ``send_columns``,
 chunking, encoding, compression, writing, the blueprint's own logging); ``write -
-replay`` is smcone's part. Prints best and median wall times, the main thread's CPU
+replay`` is smcone's part, and so is the time ``write_recording`` spends outside the
+stream's calls (printed last). Prints best and median wall times, the main thread's CPU
 (median) and the file's size.
 """
 
@@ -36,10 +37,12 @@ from smcone.metrics import summarize
 
 
 class _Capture:
-    """A recording stream that notes each call (name, args, kwargs) and forwards it."""
+    """A recording stream that notes each call (name, args, kwargs) and forwards it,
+    adding the wall time spent inside the calls to ``inside[0]``."""
 
-    def __init__(self, rec: rr.RecordingStream, calls: list[tuple[str, tuple, dict]]) -> None:
-        self._rec, self._calls = rec, calls
+    def __init__(self, rec: rr.RecordingStream, calls: list[tuple[str, tuple, dict]] | None,
+                 inside: list[float]) -> None:
+        self._rec, self._calls, self._inside = rec, calls, inside
 
     def __getattr__(self, name: str) -> Any:
         target = getattr(self._rec, name)
@@ -47,8 +50,13 @@ class _Capture:
             return target
 
         def call(*args: Any, **kwargs: Any) -> Any:
-            self._calls.append((name, args, kwargs))
-            return target(*args, **kwargs)
+            if self._calls is not None:
+                self._calls.append((name, args, kwargs))
+            t0 = time.perf_counter()
+            try:
+                return target(*args, **kwargs)
+            finally:
+                self._inside[0] += time.perf_counter() - t0
         return call
 
 
@@ -84,15 +92,26 @@ def main() -> None:
                                              summary=summary,
                                              model_path=result.extras.get("model_path"))
 
-        recording._open_stream = lambda *a, **k: _Capture(open_stream(*a, **k), calls)
+        inside = [0.0]
+        recording._open_stream = lambda *a, **k: _Capture(open_stream(*a, **k), calls, inside)
         try:
             write()
         finally:
             recording._open_stream = open_stream
+        inside_times: list[float] = []
+
+        def write_timed() -> None:  # the same, noting the time inside the stream's calls
+            inside[0] = 0.0
+            recording._open_stream = lambda *a, **k: _Capture(open_stream(*a, **k), None, inside)
+            try:
+                write()
+            finally:
+                recording._open_stream = open_stream
+            inside_times.append(inside[0])
         n_cols = sum(name == "send_columns" for name, *_ in calls)
         n_logs = sum(name == "log" for name, *_ in calls)
         cases = {
-            "write_recording": write,
+            "write_recording": write_timed,
             "replay: all": lambda: _replay(calls, tmp_dir / "a.rrd", lambda n, a: True),
             "replay: no blueprint": lambda: _replay(calls, tmp_dir / "b.rrd",
                                                     lambda n, a: n != "blueprint"),
@@ -120,11 +139,14 @@ def main() -> None:
               f"{args.repeat} rounds")
         print(f"{'case':<28}{'best [ms]':>10}{'median [ms]':>13}{'main cpu [ms]':>15}"
               f"{'file [MB]':>11}")
+        outside = [w - i for w, i in zip(wall["write_recording"], inside_times[1:], strict=True)]
         for key in cases:
             size = os.path.getsize(files[key]) / 2**20
             print(f"{key:<28}{1e3 * min(wall[key]):>10.2f}"
                   f"{1e3 * statistics.median(wall[key]):>13.2f}"
                   f"{1e3 * statistics.median(cpu[key]):>15.2f}{size:>11.2f}")
+        print(f"write_recording outside the stream's calls (smcone's own Python): best "
+              f"{1e3 * min(outside):.2f} ms, median {1e3 * statistics.median(outside):.2f} ms")
 
 
 if __name__ == "__main__":
