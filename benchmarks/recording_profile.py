@@ -7,9 +7,12 @@ Usage (from the worktree)::
 Runs the scenario once (compiled path unless SMCONE_PURE=1), then writes its recording
 ``--repeat`` times (default 7) and prints, per phase, the best and median seconds over the
 repeats: stream open, ``save`` (file sink + blueprint), each ``_log_*`` function
-(``_log_thrust`` is inside ``_log_world``), ``flush`` and ``disconnect``. The phases are
+(``_log_thrust`` is inside ``_log_world``, ``_send_trigger_data`` and ``_event_texts``
+inside ``_log_triggers``), ``flush`` and ``disconnect``. The phases are
 timed by wrapping the module's functions, so the total is the one ``bench.py`` measures.
-``--profile`` adds a cProfile of the writes, sorted by internal time.
+The main thread's CPU time (``time.thread_time``) of each phase is printed beside its wall
+time, and the CPU time of the other threads (rerun's batcher and file writer) over the
+whole write. ``--profile`` adds a cProfile of the writes, sorted by internal time.
 """
 
 from __future__ import annotations
@@ -59,8 +62,9 @@ def main() -> None:
                 cpu[name] += time.thread_time() - c0
         return wrapper
 
-    for name in _PHASES:
-        setattr(recording, name, timed(name, getattr(recording, name)))
+    for name in _PHASES:  # a tree without one of them (an older one) skips it
+        if hasattr(recording, name):
+            setattr(recording, name, timed(name, getattr(recording, name)))
     cls = recording.rr.RecordingStream
     for name in _STREAM_METHODS:
         setattr(cls, name, timed(name, getattr(cls, name)))
