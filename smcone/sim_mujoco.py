@@ -152,7 +152,8 @@ def planar_read(qpos, qvel, act, ia, cf, x) -> tuple[bool, float, float, float]:
     """The pitch rig's state ``x`` (5,) into ``x`` and the loop's fast limit test:
     ``(within, z, θ, n2)``, ``n2`` the squared norm of ``x`` with the altitude error and
     vertical velocity (``within`` is False for NaN too). ``ia``, ``cf``: the layout of
-    :func:`smcone.mujoco_kernels.planar_periods` (lists in the Python loop)."""
+    :func:`smcone.mujoco_kernels.planar_periods`; in the Python loop these, ``qpos``,
+    ``qvel`` and ``act`` are lists."""
     x1, x2, x3, x4 = qpos[ia[0]], qvel[ia[3]], qpos[ia[2]], qvel[ia[5]]
     x5 = 0.5 * (act[ia[6]] - act[ia[7]])
     x[0], x[1], x[2], x[3], x[4] = x1, x2, x3, x4, x5
@@ -456,8 +457,11 @@ class MujocoLoop:
         i = 0
         for k in range(n_steps + 1):
             t = k * dt
-            within, zb, x3, n2 = read(qpos, qvel, act, ia, cf, x)
-            vz = qvel[ivz]
+            # the buffers as lists: Python floats, not numpy scalars, from here on (the
+            # same values; ~0.7 us a period less in the state read alone)
+            ql, vl = qpos.tolist(), qvel.tolist()
+            within, zb, x3, n2 = read(ql, vl, act.tolist(), ia, cf, x)
+            vz = vl[ivz]
             status = None
             # the whole body (judge_body; `within` is its fast negation, NaN included)
             if not within:
