@@ -109,7 +109,7 @@ def default_out(sc) -> Path:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .runner import execute
+    from .produce import start_early
 
     sets = list(args.set or ())
     if args.simulator:
@@ -117,8 +117,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     sc = scen_mod.load(args.scenario, sets)
     out = Path(args.out) if args.out else default_out(sc)
     t0 = time.perf_counter()
-    summary, files = execute(sc, out, force=args.force, figures=not args.no_figures,
-                             rrd=not args.no_rrd, spawn=args.spawn)
+    figures, rrd = not args.no_figures, not args.no_rrd
+    # the processes that write the outputs import matplotlib and rerun while this one
+    # imports the simulators and runs (docs/outputs.md); None: all of it in-process
+    early = None if args.spawn else start_early(figures=figures, rrd=rrd,
+                                                 mujoco=sc["simulator"] == "mujoco")
+    try:
+        from .runner import execute
+
+        summary, files = execute(sc, out, force=args.force, figures=figures, rrd=rrd,
+                                 spawn=args.spawn, early=early)
+    finally:
+        if early is not None:
+            early.kill()  # no-op once they finished
     el = time.perf_counter() - t0
     _warn(summary)
     final = summary["final_norm"]

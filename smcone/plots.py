@@ -45,6 +45,7 @@ from matplotlib.ticker import (
 from matplotlib.transforms import ScaledTranslation
 
 from .outputs import file_mode
+from .produce import figure_names as _figure_names
 from .result import SimResult, Status
 
 __all__ = [
@@ -1041,10 +1042,7 @@ def _write_png(fig: Figure, path: Path) -> Path:
 
 def figure_names(result: SimResult, surfaces=None) -> list[str]:
     """The files :func:`save_figures` writes for ``result``, in its order."""
-    names = ["states.png", "sliding.png", "inter_event.png"]
-    if surfaces is not None and np.ndim(result.x) == 2 and np.shape(result.x)[1] == 2:
-        names.append("phase_plane.png")
-    return names
+    return _figure_names(result, surfaces)  # smcone.produce: without matplotlib
 
 
 def save_figures(result: SimResult, out_dir: str | os.PathLike, surfaces=None, *,

@@ -10,12 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import forked
 from .build import Setup, scenario_extras
 from .jobs import run_scenario
 from .outputs import staged_dir, write_json, write_text, write_trajectory
+from .produce import Early, draw, figure_names, record
 from .result import SimResult
 from .scenario import Scenario
 
@@ -23,7 +22,8 @@ __all__ = ["execute", "write_result", "scenario_extras"]
 
 
 def execute(sc: Scenario, out: Path, *, force: bool = False, figures: bool = True,
-            rrd: bool = True, spawn: bool = False) -> tuple[dict[str, Any], list[Path]]:
+            rrd: bool = True, spawn: bool = False,
+            early: Early | None = None) -> tuple[dict[str, Any], list[Path]]:
     """Run ``sc`` and write ``summary.json``, ``trajectory.npz``, figures and ``run.rrd``.
 
     The folder is written whole (:func:`~smcone.outputs.staged_dir`): the lock on ``out``
@@ -31,19 +31,31 @@ def execute(sc: Scenario, out: Path, *, force: bool = False, figures: bool = Tru
     folder replaces ``out`` only once all of them are written. Any exception (the
     figures, the recording, ``KeyboardInterrupt``, SIGTERM) leaves ``out`` as it was.
     MuJoCo runs also write ``model.xml``, the MJCF the run compiled (its hash in the
-    summary). Returns the summary and the files' final paths (inside ``out``).
+    summary). ``early``: the processes :func:`smcone.produce.start_early` forked before
+    the run for these ``figures`` and ``rrd`` (killed if anything fails). Returns the
+    summary and the files' final paths (inside ``out``).
     """
     out = Path(out)
-    with staged_dir(out, force=force) as stage:
-        done = run_scenario(sc, extras=True)
-        files = write_result(done.result, done.setup, done.summary, stage, figures=figures,
-                             rrd=rrd, spawn=spawn)
-        files = [out / Path(f).relative_to(stage) for f in files]
+    try:
+        with staged_dir(out, force=force) as stage:
+            try:
+                done = run_scenario(sc, extras=True)
+                files = write_result(done.result, done.setup, done.summary, stage,
+                                     figures=figures, rrd=rrd, spawn=spawn, early=early)
+            except BaseException:
+                if early is not None:
+                    early.kill()  # before staged_dir removes the folder they write into
+                raise
+            files = [out / Path(f).relative_to(stage) for f in files]
+    finally:
+        if early is not None:
+            early.kill()  # refused before the run (staged_dir): they got nothing
     return done.summary, files
 
 
 def write_result(result: SimResult, su: Setup, summary: dict[str, Any], out: Path, *,
-                 figures: bool = True, rrd: bool = True, spawn: bool = False) -> list[Path]:
+                 figures: bool = True, rrd: bool = True, spawn: bool = False,
+                 early: Early | None = None) -> list[Path]:
     """Write the files of one run into the existing (staged) folder ``out``.
 
     Parameters
@@ -56,6 +68,10 @@ def write_result(result: SimResult, su: Setup, summary: dict[str, Any], out: Pat
     out : path
     figures, rrd, spawn : bool
         Write the PNG figures; write ``run.rrd``; stream to a rerun viewer.
+    early : Early, optional
+        Processes forked before the run (:func:`smcone.produce.start_early`) for exactly
+        these ``figures`` and ``rrd``: they get the result and write those files while
+        this process writes the others.
 
     Returns
     -------
@@ -64,37 +80,29 @@ def write_result(result: SimResult, su: Setup, summary: dict[str, Any], out: Pat
         runs: the MJCF the run compiled), ``scenario.json``, the figures, ``run.rrd``.
     """
     out = Path(out)
-    sc = su.scenario
-    files = [write_json(out / "summary.json", summary),
-             write_trajectory(out / "trajectory.npz", result)]
-    xml = result.extras.get("model_xml")
-    if xml is not None:
-        files.append(write_text(out / "model.xml", xml))
-    files.append(write_json(out / "scenario.json", sc.as_nested()))
+    meta = su.scenario.as_nested()
+    if early is not None:
+        return _write_with(early, result, su, summary, meta, out, figures=figures, rrd=rrd,
+                           spawn=spawn)
+    files = _write_data(result, summary, meta, out)
     if not figures:
         if rrd or spawn:
-            _record(result, sc, summary, out, files, rrd=rrd, spawn=spawn)
+            files += record(result, meta, summary, out, rrd=rrd, spawn=spawn)
         return files
-    from .plots import figure_names, save_figures
-
-    def draw(names) -> list[Path]:
-        with np.errstate(over="ignore", invalid="ignore"):
-            return save_figures(result, out, surfaces=su.surfaces, only=names)
-
     names = figure_names(result, su.surfaces)
     if not (rrd or spawn) or not forked.available():
-        files += draw(names)
+        files += draw(result, su.surfaces, out, names)
         if rrd or spawn:
-            _record(result, sc, summary, out, files, rrd=rrd, spawn=spawn)
+            files += record(result, meta, summary, out, rrd=rrd, spawn=spawn)
         return files
     # Two CPUs: a forked child draws the two biggest figures while this process writes
     # the recording and draws the rest (the same files, bytes for bytes; forked.py).
     ahead = [n for n in names if n in FORKED_FIGURES]
-    child = forked.start(lambda: draw(ahead), what=f"the figures {', '.join(ahead)}")
+    child = forked.start(lambda: draw(result, su.surfaces, out, ahead),
+                         what=f"the figures {', '.join(ahead)}")
     try:
-        rec: list[Path] = []
-        _record(result, sc, summary, out, rec, rrd=rrd, spawn=spawn)
-        here = draw([n for n in names if n not in ahead])
+        rec = record(result, meta, summary, out, rrd=rrd, spawn=spawn)
+        here = draw(result, su.surfaces, out, [n for n in names if n not in ahead])
         child.join()
     except BaseException:
         child.kill()
@@ -104,19 +112,45 @@ def write_result(result: SimResult, su: Setup, summary: dict[str, Any], out: Pat
     return files
 
 
+def _write_data(result: SimResult, summary: dict[str, Any], meta: dict[str, Any],
+                out: Path) -> list[Path]:
+    """``summary.json``, ``trajectory.npz``, ``model.xml`` (MuJoCo), ``scenario.json``."""
+    files = [write_json(out / "summary.json", summary),
+             write_trajectory(out / "trajectory.npz", result)]
+    xml = result.extras.get("model_xml")
+    if xml is not None:
+        files.append(write_text(out / "model.xml", xml))
+    files.append(write_json(out / "scenario.json", meta))
+    return files
+
+
+def _write_with(early: Early, result: SimResult, su: Setup, summary: dict[str, Any],
+                meta: dict[str, Any], out: Path, *, figures: bool, rrd: bool,
+                spawn: bool) -> list[Path]:
+    """:func:`write_result` with the figures and ``run.rrd`` written by ``early``."""
+    if (early.figures, early.rrd) != (figures, rrd):
+        early.kill()
+        raise ValueError(f"write_result: the early processes were started for "
+                         f"figures={early.figures}, rrd={early.rrd}, not "
+                         f"figures={figures}, rrd={rrd}")
+    try:
+        early.send(result, su.surfaces, meta, summary, out)
+        files = _write_data(result, summary, meta, out)
+        early.join()
+    except BaseException:
+        early.kill()
+        raise
+    theirs = (figure_names(result, su.surfaces) if figures else []) + (
+        ["run.rrd"] if rrd else [])
+    missing = [n for n in theirs if not (out / n).is_file()]
+    if missing:  # a child that returned without writing (it cannot: a bug)
+        raise RuntimeError(f"the early writers finished without writing {missing}")
+    files += [out / n for n in theirs]
+    if spawn:
+        record(result, meta, summary, out, rrd=False, spawn=True)
+    return files
+
+
 #: the figures drawn in the forked child when the outputs are shared between two CPUs
 #: (together about as long as the recording, with rerun's import, and the other figures)
 FORKED_FIGURES = ("states.png", "sliding.png")
-
-
-def _record(result: SimResult, sc: Scenario, summary: dict, out: Path,
-            files: list[Path], *, rrd: bool, spawn: bool) -> None:
-    from .recording import spawn_recording, write_recording
-
-    meta = sc.as_nested()
-    model = result.extras.get("model_path")
-    if rrd:
-        files.append(write_recording(result, out, scenario=meta, summary=summary,
-                                     model_path=model))
-    if spawn:
-        spawn_recording(result, scenario=meta, summary=summary, model_path=model)

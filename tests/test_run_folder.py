@@ -88,8 +88,10 @@ _SIGNAL_SCRIPT = textwrap.dedent("""
     from smcone import plots
     from smcone.cli import main
 
+    MAIN = os.getpid()  # the figures may be drawn in a process forked for them
+
     def interrupted(*args, **kwargs):  # the signal arrives while the figures are written
-        os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+        os.kill(MAIN, getattr(signal, sys.argv[1]))
         time.sleep(10)
 
     plots.save_figures = interrupted

@@ -1,0 +1,194 @@
+"""A run folder's figures and recording, in this process or in processes forked for them.
+
+:func:`draw` writes PNG figures (:func:`smcone.plots.save_figures`), :func:`record` writes
+``run.rrd`` (:func:`smcone.recording.write_recording`); :func:`smcone.runner.write_result`
+calls them, in-process or shared with a forked child (:mod:`smcone.forked`).
+
+:func:`start_early` is what ``smcone run`` calls *before* the run: where forking is safe
+(:func:`smcone.forked.available`) it forks the processes that will write the outputs, so
+that they import matplotlib and rerun (together about as long as the simulation) on the
+second CPU while this process imports the simulators and runs. They then wait for the
+result (:class:`smcone.forked.Mailbox`):
+
+* the first child imports :mod:`smcone.plots`, forks the second (which inherits
+  matplotlib, already imported), imports :mod:`smcone.recording` and, with the result,
+  draws the figures other than :data:`SECOND_SHARE` and writes ``run.rrd``; it waits for
+  the second and fails with its traceback if the second failed;
+* the second child draws :data:`SECOND_SHARE`.
+
+The second is forked before rerun is imported: rerun starts threads of its own, and a
+fork copies only the calling thread. This module imports neither matplotlib nor rerun
+in the calling process.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import forked
+
+__all__ = ["figure_names", "draw", "record", "plain_extras", "start_early", "Early",
+           "SECOND_SHARE"]
+
+#: the figures the second early child draws (states.png alone takes about as long as the
+#: other figures and the recording together)
+SECOND_SHARE = ("states.png",)
+
+
+def figure_names(result, surfaces=None) -> list[str]:
+    """The files :func:`smcone.plots.save_figures` writes for ``result``, in its order."""
+    names = ["states.png", "sliding.png", "inter_event.png"]
+    if surfaces is not None and np.ndim(result.x) == 2 and np.shape(result.x)[1] == 2:
+        names.append("phase_plane.png")
+    return names
+
+
+def draw(result, surfaces, out: Path, names: Sequence[str]) -> list[Path]:
+    """Write the figures ``names`` of ``result`` into the folder ``out``."""
+    if not names:
+        return []
+    from .plots import save_figures
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        return save_figures(result, out, surfaces=surfaces, only=list(names))
+
+
+def record(result, meta: dict[str, Any], summary: dict[str, Any], out: Path, *,
+           rrd: bool = True, spawn: bool = False) -> list[Path]:
+    """Write ``out/run.rrd`` (``rrd``) and/or stream to a spawned viewer (``spawn``)."""
+    from .recording import spawn_recording, write_recording
+
+    model = result.extras.get("model_path")
+    files = []
+    if rrd:
+        files.append(write_recording(result, out, scenario=meta, summary=summary,
+                                     model_path=model))
+    if spawn:
+        spawn_recording(result, scenario=meta, summary=summary, model_path=model)
+    return files
+
+
+def _plain(v: object) -> bool:
+    """Data that unpickles without importing anything beyond numpy."""
+    if v is None or isinstance(v, (str, bytes, bool, int, float, complex)):
+        return True
+    if isinstance(v, np.ndarray):
+        return v.dtype != object
+    if isinstance(v, np.generic):
+        return True
+    if isinstance(v, (list, tuple)) and type(v) in (list, tuple):
+        return all(_plain(x) for x in v)
+    if type(v) is dict:
+        return all(_plain(k) and _plain(x) for k, x in v.items())
+    return False
+
+
+def plain_extras(result):
+    """``result`` with only the plain data of its ``extras`` (arrays, numbers, strings
+    and lists or dicts of them): what the forked writers get. The objects left out
+    (a MuJoCo run's ``params`` and ``altitude_gains``) are read by neither the figures
+    nor the recording, and unpickling them would import mujoco's model module and scipy
+    in the writer (~0.3-0.5 s) after the run; the result itself is not changed."""
+    ex = result.extras
+    keep = {k: v for k, v in ex.items() if _plain(v)}
+    if len(keep) == len(ex):
+        return result
+    slim = copy.copy(result)
+    object.__setattr__(slim, "extras", keep)  # SimResult is frozen
+    return slim
+
+
+class Early:
+    """The processes :func:`start_early` forked; give them the result with :meth:`send`."""
+
+    def __init__(self, child: forked.Child, box: forked.Mailbox, *, figures: bool,
+                 rrd: bool) -> None:
+        self._child = child
+        self._box = box
+        self.figures = figures
+        self.rrd = rrd
+
+    def send(self, result, surfaces, meta: dict[str, Any], summary: dict[str, Any],
+             out: Path) -> None:
+        """Hand the run over: the children write its outputs into the folder ``out``."""
+        self._box.post({"result": plain_extras(result), "surfaces": surfaces,
+                        "meta": meta, "summary": summary, "out": Path(out)})
+
+    def join(self) -> None:
+        """Wait for the outputs; raise :class:`smcone.forked.ChildFailed` if one failed."""
+        self._child.join()
+
+    def kill(self) -> None:
+        """Stop both children (no-op once joined)."""
+        self._box.close()
+        self._child.kill()
+
+
+def start_early(*, figures: bool, rrd: bool, mujoco: bool = False) -> Early | None:
+    """Fork the processes that will write the figures and/or ``run.rrd`` of a run that
+    has not started yet; None where :func:`smcone.forked.available` says no (the caller
+    then writes them in-process) or when neither is wanted. ``mujoco``: the run is a
+    MuJoCo one, whose recording draws the model: that writer imports mujoco too."""
+    if not (figures or rrd) or not forked.available():
+        return None
+    box = forked.Mailbox(2 if figures else 1)
+    what = "the figures and run.rrd" if figures and rrd else (
+        "the figures" if figures else "run.rrd")
+    child = forked.start(lambda: _first(box, figures=figures, rrd=rrd, mujoco=mujoco),
+                         what=what, group=True)
+    return Early(child, box, figures=figures, rrd=rrd)
+
+
+def _first(box: forked.Mailbox, *, figures: bool, rrd: bool, mujoco: bool) -> None:
+    """The first early child: the figures other than :data:`SECOND_SHARE`; without
+    figures, ``run.rrd``."""
+    box.forked()
+    if not figures:
+        _import_recording(mujoco)
+        job = box.receive(0)
+        if job is not None:
+            record(job["result"], job["meta"], job["summary"], job["out"])
+        return
+    from . import plots  # noqa: F401 - matplotlib, while the run computes
+
+    second = forked.start(lambda: _second(box, rrd=rrd, mujoco=mujoco),
+                          what=("the figure " + ", ".join(SECOND_SHARE)
+                                + (" and run.rrd" if rrd else "")))
+    try:
+        job = box.receive(0)
+        if job is not None:
+            res = job["result"]
+            names = figure_names(res, job["surfaces"])
+            draw(res, job["surfaces"], job["out"], [n for n in names if n not in SECOND_SHARE])
+        second.join()
+    except BaseException:
+        second.kill()
+        raise
+
+
+def _import_recording(mujoco: bool) -> None:
+    from . import recording  # noqa: F401 - rerun, while the run computes
+
+    if mujoco:
+        import mujoco as _  # noqa: F401 - the recording of a MuJoCo run draws the model
+
+
+def _second(box: forked.Mailbox, *, rrd: bool, mujoco: bool) -> None:
+    """The second early child (forked by the first, with matplotlib imported): the
+    figures :data:`SECOND_SHARE` and ``run.rrd``. It imports rerun, which starts
+    threads: it forks nothing."""
+    if rrd:
+        _import_recording(mujoco)
+    job = box.receive(1)
+    if job is None:
+        return
+    res = job["result"]
+    names = figure_names(res, job["surfaces"])
+    draw(res, job["surfaces"], job["out"], [n for n in names if n in SECOND_SHARE])
+    if rrd:
+        record(res, job["meta"], job["summary"], job["out"])
