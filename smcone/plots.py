@@ -1040,6 +1040,22 @@ def _write_png(fig: Figure, path: Path) -> Path:
     return path
 
 
+def warm_up() -> None:
+    """Draw a small figure into memory, so that a process about to draw a run's figures
+    has loaded the fonts, built the mathtext parser and imported what a first PNG needs
+    (~0.1 s of its first figure). The forked writers call it while the run computes
+    (:mod:`smcone.produce`); it changes no figure drawn afterwards (tests/test_produce)."""
+    import io
+
+    fig = _new_figure(2.0, 1.5)
+    ax = fig.subplots(1, 1)
+    ax.plot([0.0, 1.0], [0.0, 1.0])
+    for size in _FS.values():
+        ax.text(0.5, 0.5, r"warm-up $x_1$ 0.5", fontsize=size)
+    ax.set_ylabel(r"$\hat{s}$", fontsize=_FS["label"])
+    _render_png(fig, io.BytesIO())
+
+
 def figure_names(result: SimResult, surfaces=None) -> list[str]:
     """The files :func:`save_figures` writes for ``result``, in its order."""
     return _figure_names(result, surfaces)  # smcone.produce: without matplotlib

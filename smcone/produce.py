@@ -10,20 +10,23 @@ that they import matplotlib and rerun (together about as long as the simulation)
 second CPU while this process imports the simulators and runs. They then wait for the
 result (:class:`smcone.forked.Mailbox`):
 
-* the first child imports :mod:`smcone.plots`, forks the second (which inherits
-  matplotlib, already imported), imports :mod:`smcone.recording` and, with the result,
-  draws the figures other than :data:`SECOND_SHARE` and writes ``run.rrd``; it waits for
-  the second and fails with its traceback if the second failed;
-* the second child draws :data:`SECOND_SHARE`.
+* the figure writer imports :mod:`smcone.plots`, draws a small figure into memory
+  (:func:`smcone.plots.warm_up`), forks the second figure writer (which inherits all of
+  it) and, with the result, draws the figures other than :data:`SECOND_SHARE`; it waits
+  for the second and fails with its error if the second failed;
+* the second figure writer draws :data:`SECOND_SHARE`;
+* the recording writer, forked by this process, imports :mod:`smcone.recording` (rerun;
+  and mujoco for a MuJoCo run, whose recording draws the model) and writes ``run.rrd``.
 
-The second is forked before rerun is imported: rerun starts threads of its own, and a
-fork copies only the calling thread. This module imports neither matplotlib nor rerun
-in the calling process.
+rerun starts threads of its own, and a fork copies only the calling thread: the process
+that imports rerun forks nothing. This module imports neither matplotlib nor rerun in the
+calling process. Measured split and timings: docs/outputs.md.
 """
 
 from __future__ import annotations
 
 import copy
+import gc
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,8 +38,8 @@ from . import forked
 __all__ = ["figure_names", "draw", "record", "plain_extras", "start_early", "Early",
            "SECOND_SHARE"]
 
-#: the figures the second early child draws (states.png alone takes about as long as the
-#: other figures and the recording together)
+#: the figures the second figure writer draws (states.png, ~0.55 s of CPU here, about as
+#: long as sliding.png and inter_event.png together)
 SECOND_SHARE = ("states.png",)
 
 
@@ -104,29 +107,36 @@ def plain_extras(result):
 
 
 class Early:
-    """The processes :func:`start_early` forked; give them the result with :meth:`send`."""
+    """The writers :func:`start_early` forked; give them the result with :meth:`send`."""
 
-    def __init__(self, child: forked.Child, box: forked.Mailbox, *, figures: bool,
-                 rrd: bool) -> None:
-        self._child = child
+    def __init__(self, children: list[forked.Child], box: forked.Mailbox, *,
+                 figures: bool, rrd: bool) -> None:
+        self._children = children
         self._box = box
         self.figures = figures
         self.rrd = rrd
 
     def send(self, result, surfaces, meta: dict[str, Any], summary: dict[str, Any],
              out: Path) -> None:
-        """Hand the run over: the children write its outputs into the folder ``out``."""
+        """Hand the run over: the writers write its outputs into the folder ``out``."""
         self._box.post({"result": plain_extras(result), "surfaces": surfaces,
                         "meta": meta, "summary": summary, "out": Path(out)})
 
     def join(self) -> None:
-        """Wait for the outputs; raise :class:`smcone.forked.ChildFailed` if one failed."""
-        self._child.join()
+        """Wait for the outputs; raise :class:`smcone.forked.ChildFailed` if one failed
+        (the first failure; the other writers are then stopped)."""
+        try:
+            for child in self._children:
+                child.join()
+        except BaseException:
+            self.kill()
+            raise
 
     def kill(self) -> None:
-        """Stop both children (no-op once joined)."""
+        """Stop every writer (no-op for those already joined)."""
         self._box.close()
-        self._child.kill()
+        for child in self._children:
+            child.kill()
 
 
 def start_early(*, figures: bool, rrd: bool, mujoco: bool = False) -> Early | None:
@@ -136,29 +146,39 @@ def start_early(*, figures: bool, rrd: bool, mujoco: bool = False) -> Early | No
     MuJoCo one, whose recording draws the model: that writer imports mujoco too."""
     if not (figures or rrd) or not forked.available():
         return None
-    box = forked.Mailbox(2 if figures else 1)
-    what = "the figures and run.rrd" if figures and rrd else (
-        "the figures" if figures else "run.rrd")
-    child = forked.start(lambda: _first(box, figures=figures, rrd=rrd, mujoco=mujoco),
-                         what=what, group=True)
-    return Early(child, box, figures=figures, rrd=rrd)
+    box = forked.Mailbox((2 if figures else 0) + (1 if rrd else 0))
+    children = []
+    try:
+        if figures:
+            children.append(forked.start(lambda: _figures(box), what="the figures",
+                                         group=True))
+        if rrd:
+            last = 2 if figures else 0
+            children.append(forked.start(lambda: _recording(box, last, mujoco=mujoco),
+                                         what="run.rrd"))
+    except BaseException:
+        Early(children, box, figures=figures, rrd=rrd).kill()
+        raise
+    return Early(children, box, figures=figures, rrd=rrd)
 
 
-def _first(box: forked.Mailbox, *, figures: bool, rrd: bool, mujoco: bool) -> None:
-    """The first early child: the figures other than :data:`SECOND_SHARE`; without
-    figures, ``run.rrd``."""
+def _writer(box: forked.Mailbox) -> None:
+    """What every writer does first."""
     box.forked()
-    if not figures:
-        _import_recording(mujoco)
-        job = box.receive(0)
-        if job is not None:
-            record(job["result"], job["meta"], job["summary"], job["out"])
-        return
-    from . import plots  # noqa: F401 - matplotlib, while the run computes
+    # A writer lives for one run and leaves with os._exit: nothing it makes needs freeing,
+    # and the cyclic collector's passes over matplotlib's figures (cycles of artists) and
+    # the imported modules cost ~0.1 s a figure.
+    gc.disable()
 
-    second = forked.start(lambda: _second(box, rrd=rrd, mujoco=mujoco),
-                          what=("the figure " + ", ".join(SECOND_SHARE)
-                                + (" and run.rrd" if rrd else "")))
+
+def _figures(box: forked.Mailbox) -> None:
+    """The figure writer: the figures other than :data:`SECOND_SHARE`."""
+    _writer(box)
+    from . import plots  # matplotlib, while the run computes
+
+    plots.warm_up()  # before the fork: both figure writers start warm
+    second = forked.start(lambda: _second(box),
+                          what="the figure " + ", ".join(SECOND_SHARE))
     try:
         job = box.receive(0)
         if job is not None:
@@ -171,24 +191,24 @@ def _first(box: forked.Mailbox, *, figures: bool, rrd: bool, mujoco: bool) -> No
         raise
 
 
-def _import_recording(mujoco: bool) -> None:
-    from . import recording  # noqa: F401 - rerun, while the run computes
-
-    if mujoco:
-        import mujoco as _  # noqa: F401 - the recording of a MuJoCo run draws the model
-
-
-def _second(box: forked.Mailbox, *, rrd: bool, mujoco: bool) -> None:
-    """The second early child (forked by the first, with matplotlib imported): the
-    figures :data:`SECOND_SHARE` and ``run.rrd``. It imports rerun, which starts
-    threads: it forks nothing."""
-    if rrd:
-        _import_recording(mujoco)
+def _second(box: forked.Mailbox) -> None:
+    """The second figure writer (forked by the first): the figures :data:`SECOND_SHARE`."""
     job = box.receive(1)
     if job is None:
         return
     res = job["result"]
     names = figure_names(res, job["surfaces"])
     draw(res, job["surfaces"], job["out"], [n for n in names if n in SECOND_SHARE])
-    if rrd:
-        record(res, job["meta"], job["summary"], job["out"])
+
+
+def _recording(box: forked.Mailbox, i: int, *, mujoco: bool) -> None:
+    """The recording writer (receiver ``i``): ``run.rrd``. It imports rerun, which
+    starts threads: it forks nothing."""
+    _writer(box)
+    from . import recording  # noqa: F401 - rerun, while the run computes
+
+    if mujoco:
+        import mujoco as _  # noqa: F401 - the recording of a MuJoCo run draws the model
+    job = box.receive(i)
+    if job is not None:
+        record(job["result"], job["meta"], job["summary"], job["out"])

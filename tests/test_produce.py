@@ -202,7 +202,7 @@ def test_plain_extras_keeps_the_data_and_leaves_the_result():
 _SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    from smcone import plots
+    from smcone import plots, produce
     from smcone.cli import main
 
     MAIN, PIDS = os.getpid(), sys.argv[1]
@@ -218,7 +218,7 @@ _SCRIPT = textwrap.dedent("""
     def hang_and_signal(*args, **kwargs):
         hang(signal_parent=True)
 
-    plots.plot_sliding = hang
+    plots.plot_sliding = produce.record = hang
     plots.plot_states = hang_and_signal
     sys.exit(main(sys.argv[3:]))
 """)
@@ -263,7 +263,7 @@ def test_interrupted_or_killed_parent_leaves_no_writer(tmp_path, sig, code):
                           "--out", str(out), *LINEAR, "--force"], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        writers = _pids(pids, 2)  # states.png and sliding.png: one in each writer
+        writers = _pids(pids, 3)  # states.png, sliding.png, run.rrd: one in each writer
         if sig == "KILL":
             p.send_signal(signal.SIGKILL)
         _, err = p.communicate(timeout=60)
@@ -272,7 +272,7 @@ def test_interrupted_or_killed_parent_leaves_no_writer(tmp_path, sig, code):
             p.kill()
             p.wait()
     assert p.returncode == code, err
-    assert len(set(writers)) == 2 and p.pid not in writers
+    assert len(set(writers)) == 3 and p.pid not in writers
     for pid in writers:
         assert _gone(pid), f"writer {pid} still runs after the parent's {sig}"
     if sig != "KILL":
