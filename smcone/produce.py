@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import gc
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -162,9 +163,19 @@ def start_early(*, figures: bool, rrd: bool, mujoco: bool = False) -> Early | No
     return Early(children, box, figures=figures, rrd=rrd)
 
 
+#: how much nicer the writers are than the run's process: they are meant for a CPU the
+#: run leaves idle, and where there is none (another program runs) their imports must
+#: not slow the run down; with the result they compete only with each other
+WRITER_NICENESS = 5
+
+
 def _writer(box: forked.Mailbox) -> None:
     """What every writer does first."""
     box.forked()
+    try:
+        os.nice(WRITER_NICENESS)
+    except OSError:  # pragma: no cover - not allowed here: same priority as the run
+        pass
     # A writer lives for one run and leaves with os._exit: nothing it makes needs freeing,
     # and the cyclic collector's passes over matplotlib's figures (cycles of artists) and
     # the imported modules cost ~0.1 s a figure.
