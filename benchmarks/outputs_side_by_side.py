@@ -8,7 +8,8 @@ a whole process, and the same with ``--no-figures --no-rrd`` (bare), each tree w
 ``PYTHONPATH`` set to it and run from it; the order per repeat is base whole, base bare,
 this whole, this bare. One warm-up of each (file caches, numba's cache for the tree's
 sources) is not timed. Prints the medians of REPEAT (default 5, at least 3) and
-``outputs_share = (whole - bare) / whole`` for both trees, then every time.
+``outputs_share = (whole - bare) / whole`` for both trees (also from the best of each:
+on a shared machine the medians carry whatever else ran), then every time.
 """
 
 import os
@@ -45,8 +46,10 @@ def main() -> None:
                 times[name]["bare"].append(job(tree, out, *bare))
     for name, t in times.items():
         w, b = statistics.median(t["whole"]), statistics.median(t["bare"])
+        wb, bb = min(t["whole"]), min(t["bare"])
         print(f"{name}: whole {w:.3f} s, bare {b:.3f} s, outputs {w - b:.3f} s, "
-              f"outputs_share {(w - b) / w:.3f}")
+              f"outputs_share {(w - b) / w:.3f} (medians); best of each: whole {wb:.3f} s, "
+              f"bare {bb:.3f} s, share {(wb - bb) / wb:.3f}")
     for name, t in times.items():
         print(f"  {name} whole {' '.join(f'{x:.2f}' for x in t['whole'])}; "
               f"bare {' '.join(f'{x:.2f}' for x in t['bare'])}")

@@ -93,6 +93,17 @@ def test_early_writers_give_the_in_process_folder(tmp_path, monkeypatch, early_s
     assert ("states.png" in names) == ("--no-figures" not in flags)
 
 
+@needs_fork
+def test_early_writers_give_the_in_process_folder_6dof(tmp_path, monkeypatch, early_seen):
+    # the free-flying vehicle: its own series in run.rrd (roll, yaw, rotor thrusts)
+    sets = ["--set", "t_final=0.3"]
+    assert main(["run", "quadrotor_6dof", "--out", str(tmp_path / "early"), *sets]) == 0
+    assert early_seen[-1] is not None
+    monkeypatch.setattr(forked, "available", lambda: False)
+    assert main(["run", "quadrotor_6dof", "--out", str(tmp_path / "here"), *sets]) == 0
+    _same_folders(tmp_path / "early", tmp_path / "here")
+
+
 def test_no_fork_without_outputs_or_with_a_thread(fork_ok):
     assert produce.start_early(figures=False, rrd=False) is None
     stop = threading.Event()
