@@ -12,15 +12,16 @@ simulators on both paths give the same bits with one thread and with two
 :func:`single_thread` sets one thread for the duration of a ``with`` block and restores
 the previous counts (:func:`threads` any number); :func:`smcone.build.run` and the simulators of
 :data:`smcone.simulators.SIMULATORS` run inside it, and the experiment layer's workers
-set it once (:mod:`smcone.jobs`). threadpoolctl is used where installed; otherwise the
-OpenBLAS libraries mapped into the process are found in ``/proc/self/maps`` (Linux;
-elsewhere nothing is changed).
+set it once (:mod:`smcone.jobs`). The OpenBLAS libraries mapped into the process are
+found in ``/proc/self/maps`` (Linux); threadpoolctl is used where none is found that way
+and it is installed; elsewhere nothing is changed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import sys
 from collections.abc import Callable, Iterator
 
@@ -51,11 +52,28 @@ def _open(path: str) -> Pair | None:
     return None
 
 
+#: (len(sys.modules) at the last scan, its libraries)
+_SCANNED: tuple[int, list[Pair]] | None = None
+
+
 def openblas_libraries() -> list[Pair]:
     """(set, get) thread-count functions of every OpenBLAS mapped into this process
-    (Linux; elsewhere an empty list). Each library is opened once per process."""
+    (Linux; elsewhere an empty list). Each library is opened once per process, and the
+    process's maps are read again only once a module has been imported since the last
+    read (an OpenBLAS comes with an extension module; reading them costs ~0.5 ms, which a
+    12 ms run paid twice)."""
+    global _SCANNED
     if not sys.platform.startswith("linux"):
         return []
+    n_modules = len(sys.modules)
+    if _SCANNED is not None and _SCANNED[0] == n_modules:
+        return list(_SCANNED[1])
+    found = _scan()
+    _SCANNED = (n_modules, found)
+    return list(found)
+
+
+def _scan() -> list[Pair]:
     try:
         with open("/proc/self/maps", encoding="utf-8") as fh:
             paths = sorted({ln.split()[-1] for ln in fh
@@ -72,15 +90,24 @@ def openblas_libraries() -> list[Pair]:
     return out
 
 
-def set_threads(n: int) -> None:
-    """Set every BLAS pool of this process to ``n`` threads (for good: a worker's set-up)."""
+@functools.cache
+def _threadpool_limits() -> Callable | None:
+    """threadpoolctl's ``threadpool_limits`` if installed (looked up once)."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
+        return None
+    return threadpool_limits
+
+
+def set_threads(n: int) -> None:
+    """Set every BLAS pool of this process to ``n`` threads (for good: a worker's set-up)."""
+    limits = _threadpool_limits()
+    if limits is not None:
+        limits(n)
+    else:
         for set_, _ in openblas_libraries():
             set_(n)
-    else:
-        threadpool_limits(n)
 
 
 def single_thread() -> contextlib.AbstractContextManager[None]:
@@ -90,20 +117,23 @@ def single_thread() -> contextlib.AbstractContextManager[None]:
 
 @contextlib.contextmanager
 def threads(n: int) -> Iterator[None]:
-    """Run the block with ``n`` BLAS threads, then restore the counts."""
+    """Run the block with ``n`` BLAS threads, then restore the counts.
+
+    The OpenBLAS libraries found in the process's maps directly (~10 us); threadpoolctl
+    (which inspects every library at each call, ~ms) only where none is found that way.
+    """
+    libs = openblas_libraries()
+    limits = None if libs else _threadpool_limits()
+    if limits is not None:
+        with limits(n):
+            yield
+        return
+    before = [get() for _, get in libs]
+    changed = [(set_, k) for (set_, _), k in zip(libs, before, strict=True) if k != n]
+    for set_, _ in changed:
+        set_(n)
     try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        libs = openblas_libraries()
-        before = [get() for _, get in libs]
-        changed = [(set_, k) for (set_, _), k in zip(libs, before, strict=True) if k != n]
-        for set_, _ in changed:
-            set_(n)
-        try:
-            yield
-        finally:
-            for set_, k in changed:
-                set_(k)
-    else:
-        with threadpool_limits(n):
-            yield
+        yield
+    finally:
+        for set_, k in changed:
+            set_(k)
