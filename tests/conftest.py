@@ -164,3 +164,14 @@ def recorded_run():
         return res, su, records
 
     return get
+
+
+@pytest.fixture
+def fork_ok():
+    """Skip unless a forked output writer can run here (smcone.forked.available)."""
+    from smcone import forked
+    from smcone.jobs import shutdown_pool
+
+    shutdown_pool()  # its queue thread would make forking unsafe (forked.available)
+    if not forked.available():
+        pytest.skip("forking needs Linux, 2 CPUs and no other thread in the process")

@@ -13,16 +13,6 @@ from smcone import forked, runner
 from smcone.jobs import run_scenario
 from smcone.scenario import load
 
-
-@pytest.fixture
-def fork_ok():
-    from smcone.jobs import shutdown_pool
-
-    shutdown_pool()  # its queue thread would make forking unsafe (forked.available)
-    if not forked.available():
-        pytest.skip("forking needs Linux, 2 CPUs and no other thread in the process")
-
-
 needs_fork = pytest.mark.usefixtures("fork_ok")
 
 

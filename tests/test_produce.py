@@ -27,15 +27,6 @@ MUJOCO = ["--set", "t_final=0.5"]
 LINEAR = ["--set", "t_final=0.3"]
 
 
-@pytest.fixture
-def fork_ok():
-    from smcone.jobs import shutdown_pool
-
-    shutdown_pool()  # its queue thread would make forking unsafe (forked.available)
-    if not forked.available():
-        pytest.skip("forking needs Linux, 2 CPUs and no other thread in the process")
-
-
 needs_fork = pytest.mark.usefixtures("fork_ok")
 
 
