@@ -170,8 +170,29 @@ class TriggerLog:
         self.bounds_paper.append(float(bound_paper))
         self.dwell_bound.append(bool(dwell))
 
+    #: (length, rules, modes) as arrays, set by a compiled loop that decoded its log
+    #: (:meth:`set_name_arrays`); used while the log keeps that length
+    _names: tuple[int, np.ndarray, np.ndarray] | None = dataclasses.field(
+        default=None, repr=False, compare=False)
+
     def __len__(self) -> int:
         return len(self.times)
+
+    def set_name_arrays(self, rules: np.ndarray, modes: np.ndarray) -> None:
+        """Keep ``rules`` and ``modes`` as the log's arrays until its length changes: they
+        must equal ``np.asarray(self.rules, dtype=str)`` (and the modes), dtype included.
+        A compiled loop builds them from its rule and mode codes in microseconds, where
+        converting thousands of strings costs ~0.5 ms each."""
+        if not (len(rules) == len(modes) == len(self.times)):
+            raise ValueError(f"set_name_arrays: {len(rules)} rules and {len(modes)} modes "
+                             f"for a log of {len(self.times)} triggers")
+        self._names = (len(self.times), rules, modes)
+
+    def name_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rules, modes)`` as arrays of str (``np.asarray(..., dtype=str)``)."""
+        if self._names is not None and self._names[0] == len(self.times):
+            return self._names[1], self._names[2]
+        return np.asarray(self.rules, dtype=str), np.asarray(self.modes, dtype=str)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,6 +274,7 @@ class SimResult:
         ``surfaces`` is a :class:`~smcone.surfaces.SlidingSurfaces`.
         """
         x = np.asarray(x, dtype=float)
+        rules, modes = log.name_arrays()
         s, s_hat, s_check = surfaces.values(x)
         in_cone = s_hat * s_check <= 0.0
         in_pc = in_cone | (np.abs(s) <= delta)
@@ -261,8 +283,7 @@ class SimResult:
             d=np.asarray(d, dtype=float), s=s, s_hat=s_hat, s_check=s_check,
             in_cone=in_cone, in_practical_cone=in_pc,
             trigger_times=np.asarray(log.times, dtype=float),
-            trigger_rule=np.asarray(log.rules, dtype=str),
-            trigger_mode=np.asarray(log.modes, dtype=str),
+            trigger_rule=rules, trigger_mode=modes,
             trigger_bound=np.asarray(log.bounds, dtype=float),
             trigger_bound_paper=np.asarray(log.bounds_paper, dtype=float),
             trigger_dwell=np.asarray(log.dwell_bound, dtype=bool),

@@ -250,10 +250,12 @@ def simulate_fixed(plant: LinearPlant, controller: Controller, disturbance: Dist
 def _fixed_compiled(run: _LinearRun, controller: Controller, plan) -> SimResult:
     """:func:`simulate_fixed`'s loop as one compiled call (:func:`~smcone.compiled.fixed_loop`)."""
     cap = min(controller.max_triggers + 1, run.N + 1) + 1
-    state, log = compiled.state_from(controller, plan, cap + len(controller.log))
+    m0 = len(controller.log)
+    state, log = compiled.state_from(controller, plan, cap + m0)
     k, code = compiled.fixed_loop(run.map.Phi, run.map.E[0], run.W, run.t, run.X, run.U,
                                   run.N, run.limit ** 2, plan.arrays, state, log)
     compiled.sync_controller(controller, plan, state, log)
+    compiled.decode_names(controller, plan, log, m0)
     run.status = compiled.STATUS_CODES[code]
     if run.status in (Status.ZENO, Status.CAPPED):
         run.message = controller.cap_reason()
@@ -416,7 +418,8 @@ def _exact_plan(run: _LinearRun, controller: Controller, plan, xtol: float) -> S
     if not (np.shares_memory(X, run.X) and np.shares_memory(W, run.W)):
         raise AssertionError("the flat views must share the run's memory")
     while True:
-        state, log = compiled.state_from(controller, plan, cap + len(controller.log))
+        m0 = len(controller.log)
+        state, log = compiled.state_from(controller, plan, cap + m0)
         args = (Phi, smap.E[0], W, run.coef, TS, run.t, X, run.U, run.N, run.limit ** 2,
                 float(xtol), _RTOL, run.block, plan.arrays, state, log, scratch)
         if kernels.ENABLED:
@@ -431,6 +434,7 @@ def _exact_plan(run: _LinearRun, controller: Controller, plan, xtol: float) -> S
         controller.reset(0.0, run.X[0])
     locator.raise_error(int(code))
     compiled.sync_controller(controller, plan, state, log)
+    compiled.decode_names(controller, plan, log, m0)
     run.status = compiled.STATUS_CODES[int(code)]
     if run.status in (Status.ZENO, Status.CAPPED):
         run.message = controller.cap_reason()

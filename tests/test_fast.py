@@ -59,6 +59,9 @@ def assert_same(pure, fast, *, exact_instants=True):
         np.testing.assert_allclose(fast.trigger_times, pure.trigger_times, rtol=0, atol=1e-11)
     np.testing.assert_array_equal(fast.trigger_rule, pure.trigger_rule)
     np.testing.assert_array_equal(fast.trigger_mode, pure.trigger_mode)
+    # the compiled loops decode their names (TriggerLog.set_name_arrays): the same dtype
+    assert (fast.trigger_rule.dtype, fast.trigger_mode.dtype) == \
+        (pure.trigger_rule.dtype, pure.trigger_mode.dtype)
     np.testing.assert_array_equal(fast.trigger_dwell, pure.trigger_dwell)
     xs = max(float(np.abs(pure.x).max()), 1e-300)
     np.testing.assert_allclose(fast.x, pure.x, rtol=1e-12, atol=1e-12 * xs)
@@ -269,3 +272,21 @@ def test_a_first_call_keeps_numbas_own_warnings_out_of_the_run(monkeypatch):
         warnings.simplefilter("always")
         assert k() == 7
     assert [str(w.message) for w in got] == ["the kernel's own"]
+
+
+def test_decoded_name_arrays_hold_only_while_the_log_keeps_their_length():
+    from smcone.result import TriggerLog
+
+    lg = TriggerLog()
+    lg.append(0.0, "initial", "reaching", 0.1, 0.1, False)
+    lg.append(0.5, "direction", "practical_cone", 0.1, 0.1, False)
+    rules = np.asarray(["initial", "direction"])
+    modes = np.asarray(["reaching", "practical_cone"])
+    lg.set_name_arrays(rules, modes)
+    assert lg.name_arrays()[0] is rules and lg.name_arrays()[1] is modes
+    lg.append(0.7, "size_rel", "practical_cone", 0.1, 0.1, False)  # longer: converted again
+    got_rules, got_modes = lg.name_arrays()
+    assert got_rules.tolist() == ["initial", "direction", "size_rel"]
+    assert got_rules.dtype == np.asarray(lg.rules, dtype=str).dtype
+    with pytest.raises(ValueError, match="2 rules and 2 modes for a log of 3 triggers"):
+        lg.set_name_arrays(rules, modes)

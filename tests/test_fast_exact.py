@@ -156,6 +156,9 @@ def assert_bits(pure, fast):
     np.testing.assert_array_equal(fast.trigger_times, pure.trigger_times)
     np.testing.assert_array_equal(fast.trigger_rule, pure.trigger_rule)
     np.testing.assert_array_equal(fast.trigger_mode, pure.trigger_mode)
+    # the compiled loops decode their names (TriggerLog.set_name_arrays): the same dtype
+    assert (fast.trigger_rule.dtype, fast.trigger_mode.dtype) == \
+        (pure.trigger_rule.dtype, pure.trigger_mode.dtype)
     np.testing.assert_array_equal(fast.trigger_dwell, pure.trigger_dwell)
     np.testing.assert_array_equal(fast.x, pure.x)
     np.testing.assert_array_equal(fast.u, pure.u)
