@@ -65,9 +65,9 @@ __all__ = ["Plan", "encode", "why_not", "fixed_loop", "sync_controller", "decode
 
 # rule codes
 DIRECTION, SIZE_REL, SIZE_ABS, ERROR_NORM, PERIODIC, REGION, BOTH = range(7)
-#: kernel status codes -> Status
 #: the code of a loop (or a MuJoCo period) that goes on: none of :data:`STATUS_CODES`
 RUNNING = -1
+#: kernel status codes -> Status
 STATUS_CODES = {0: Status.COMPLETE, 1: Status.DIVERGED, 2: Status.NAN_CONTROL,
                 3: Status.ZENO, 4: Status.CAPPED}
 
@@ -456,8 +456,9 @@ def trigger(t: float, x, r: int, dwell: bool, ri, rf, rv, mi, mf, mv, si, sf, sv
 def quiet(m: int, t: float, mi, sf, fs, lat, g) -> bool:
     """Whether :func:`step` at ``t`` would do nothing once the guards of mode ``m`` are in
     ``g``: outside any minimum dwell, no rule latched and no guard ``>= 0`` (NaN counts
-    as not firing, as in :func:`step`). The loops test it inline before calling
-    :func:`step_guarded`, so a grid point where nothing fires costs the guards alone.
+    as not firing, as in :func:`step`). :func:`step` and the fixed-step loop test it
+    before the rest of the step (:func:`step_guarded`), so a grid point where nothing
+    fires costs the guards alone.
     """
     md = sf[1]
     if md > 0 and t < dwell_threshold(fs[0], md):
@@ -577,7 +578,8 @@ def fixed_loop(Phi, E0, W, t, X, U, N: int, lim2: float, P, S, L) -> tuple[int, 
         if not _dot(x, x) <= lim2:
             return k + 1, 1
         # step(), with its guards and quiet test here: a grid point where nothing fires
-        # makes no call with the 26 arrays (each call costs ~0.3 us of reference counts).
+        # makes no call with the 26 arrays (passing them costs ~75 ns a call even without
+        # reference counts: the loop of Example 3 is 4.5 ms this way, 6.0 ms calling step).
         tk = t[k + 1]
         m = st[0]
         mode_guards(m, tk, x, ri, rf, rv, mi, xi, fs, rs, g)
@@ -626,7 +628,6 @@ def sync_controller(ctrl: Controller, plan: Plan, state, log) -> None:
         lg.times.extend(lt[m0:m1].tolist())
         lg.rules.extend([names[i] if i >= 0 else "initial" for i in lr[m0:m1].tolist()])
         lg.modes.extend([modes[i] for i in lm[m0:m1].tolist()])
-
         lg.bounds.extend(lb[m0:m1].tolist())
         lg.bounds_paper.extend(lp[m0:m1].tolist())
         lg.dwell_bound.extend(ld[m0:m1].tolist())

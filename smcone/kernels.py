@@ -105,20 +105,20 @@ def _register_module(fn: Callable) -> None:
         _MODULES.add(f)
 
 
-def helper(fn: Callable | None = None, *, inline: bool = False, nrt: bool = False):
+def helper(fn: Callable | None = None, *, inline: bool = False):
     """Mark ``fn`` as callable from compiled kernels; returns ``fn`` unchanged.
 
     A helper is compiled without numba's reference-counting runtime (``_nrt=False``): it
-    reads and writes the arrays it is given but allocates none, so passing them costs
+    reads and writes the arrays it is given and must allocate none (numba refuses to
+    compile an allocation without the runtime; kernels allocate), so passing arrays costs
     nothing, where with the runtime each array argument cost two counted calls (a call of
     a helper with 20 array arguments: ~150 ns with the runtime, ~3 ns without;
-    docs/fast.md). ``@helper(nrt=True)`` for one that allocates (numba refuses to compile
-    an allocation without the runtime). ``@helper(inline=True)``: numba inlines it into
-    its callers (at the IR level).
+    docs/fast.md). ``@helper(inline=True)``: numba inlines it into its callers (at the IR
+    level).
     """
     if fn is None:
-        return functools.partial(helper, inline=inline, nrt=nrt)
-    opts = {"inline": "always"} if inline else {} if nrt else {"_nrt": False}
+        return functools.partial(helper, inline=inline)
+    opts = {"inline": "always"} if inline else {"_nrt": False}
     _HELPERS.append((fn, opts))
     _register_module(fn)
     if _numba is not None:  # defined after numba was set up: register now
