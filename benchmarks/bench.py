@@ -24,7 +24,12 @@ recording_share              share of a quadrotor MuJoCo run's wall time spent b
                              and writing run.rrd
 batched_traj_steps_per_s     Example 3 (practical cone), B = 1000 initial states, 2 s, dt 1e-3,
                              simulate_batched with record=False: B x steps / wall (set-up,
-                             loop and the per-trajectory summary included)
+                             loop and the per-trajectory summary included); path "auto"
+                             (at this B the vectorised numpy loop on both paths)
+batched_per_trajectory_traj_steps_per_s  the same with path="per_trajectory" (one compiled
+                             fixed-step loop per trajectory, threads = CPUs), one BLAS thread
+batched_small_traj_steps_per_s  B = 100 of the same states, path "auto" (per trajectory on
+                             the fast path, vectorised on the pure one), one BLAS thread
 outputs_share                the README's main job (`smcone run quadrotor_designed --force`)
                              as a whole process: (whole - same with --no-figures --no-rrd) /
                              whole, i.e. the share of the figures and the recording; median
@@ -60,7 +65,7 @@ from pathlib import Path
 
 import mujoco
 
-from smcone import kernels, scenario
+from smcone import blas, kernels, scenario
 from smcone.build import run
 
 
@@ -156,12 +161,26 @@ def main() -> None:
                 args.repeat)
     out["batched_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_b
     out["batched_seconds"] = el_b
+    with blas.single_thread():  # as the registered simulator runs
+        el_p = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
+                                             t_final=t_b, dt=ex3["dt"], record=False,
+                                             path="per_trajectory"), args.repeat)
+        out["batched_per_trajectory_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_p
+        el_s = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance,
+                                             X0[:100], t_final=t_b, dt=ex3["dt"],
+                                             record=False), args.repeat)
+        out["batched_small_traj_steps_per_s"] = 100 * round(t_b / ex3["dt"]) / el_s
     if args.both_paths:
         with kernels.pure_path():
             el_b = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
                                                  t_final=t_b, dt=ex3["dt"], record=False),
                         args.repeat)
-        out["batched_traj_steps_per_s_pure"] = n_traj * round(t_b / ex3["dt"]) / el_b
+            out["batched_traj_steps_per_s_pure"] = n_traj * round(t_b / ex3["dt"]) / el_b
+            with blas.single_thread():
+                el_s = best(lambda: simulate_batched(su3.plant, su3.strategy,
+                                                     su3.disturbance, X0[:100], t_final=t_b,
+                                                     dt=ex3["dt"], record=False), args.repeat)
+            out["batched_small_traj_steps_per_s_pure"] = 100 * round(t_b / ex3["dt"]) / el_s
     out.update(outputs_share(args.repeat))
     if not args.no_sweep:
         out.update(sweep_speedup(args.repeat))

@@ -60,8 +60,8 @@ from .triggers import (
     dwell_threshold,
 )
 
-__all__ = ["Plan", "encode", "why_not", "fixed_loop", "sync_controller", "decode_names",
-           "STATUS_CODES"]
+__all__ = ["Plan", "encode", "why_not", "fixed_loop", "zoh_step", "sync_controller",
+           "decode_names", "STATUS_CODES"]
 
 # rule codes
 DIRECTION, SIZE_REL, SIZE_ABS, ERROR_NORM, PERIODIC, REGION, BOTH = range(7)
@@ -554,6 +554,19 @@ def period_code(k: int, k_reset: int, k_last: int, t: float, x, ri, rf, rv, mi, 
     return 0 if k == k_last else RUNNING
 
 
+@kernels.helper
+def zoh_step(Phi, E0, W, k: int, w: float, xp, u: float, x) -> None:
+    """One grid step of the ZOH map, ``x = Φ xp + E_0 u + w W_k``, into ``x`` (each row
+    summed over the columns in order from 0.0; ``w = 1`` is exact). The fixed-step loop
+    and the batched simulator's per-trajectory loop take it."""
+    n = x.shape[0]
+    for i in range(n):
+        v = 0.0
+        for j in range(n):
+            v += Phi[i, j] * xp[j]
+        x[i] = v + E0[i] * u + W[k, i] * w
+
+
 @kernels.kernel
 def fixed_loop(Phi, E0, W, t, X, U, N: int, lim2: float, P, S, L) -> tuple[int, int]:
     """The fixed-step loop of ``simulate_fixed`` from ``X[0]`` (controller reset):
@@ -568,11 +581,7 @@ def fixed_loop(Phi, E0, W, t, X, U, N: int, lim2: float, P, S, L) -> tuple[int, 
     u = fs[2]
     x = np.empty(n)
     for k in range(N):
-        for i in range(n):
-            v = 0.0
-            for j in range(n):
-                v += Phi[i, j] * X[k, j]
-            x[i] = v + E0[i] * u + W[k, i]
+        zoh_step(Phi, E0, W, k, 1.0, X[k], u, x)
         U[k] = u
         X[k + 1, :] = x
         if not _dot(x, x) <= lim2:

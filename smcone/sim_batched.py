@@ -1,5 +1,10 @@
 """Batched fixed-step simulation: many initial states of one closed loop at once.
 
+Two loops give the same :class:`BatchResult` to rounding (``simulate_batched(path=...)``):
+the vectorised numpy loop described here, and the fixed-step loop of ``simulate_fixed``
+once per trajectory (:mod:`smcone.batched_kernels`, compiled on the fast path), which
+``path="auto"`` takes on the fast path for small batches.
+
 :func:`simulate_batched` steps ``B`` trajectories of the same plant, strategy and
 disturbance (only the initial states differ) on the grid ``t_k = k dt`` with the exact
 ZOH map of :mod:`smcone.discretize`,
@@ -62,6 +67,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .discretize import StepMap
 from .disturbances import Disturbance
 from .laws import ControlLaw
@@ -70,7 +76,8 @@ from .result import SimResult, Status, TriggerLog, horizon_steps
 from .strategy import Strategy, select_mode
 from .triggers import NEVER, RegionRule, batch_of, decide, dwell_threshold, forced_mode
 
-__all__ = ["BatchResult", "simulate_batched", "KernelBuilder"]
+__all__ = ["BatchResult", "simulate_batched", "KernelBuilder", "PATHS", "PER_TRAJECTORY_MAX_B",
+           "rule_codes"]
 
 try:  # the C entry point of np.einsum, without the Python wrapper (saves ~1 us a call)
     from numpy._core.multiarray import c_einsum as _einsum
@@ -81,6 +88,12 @@ _STATUS = (Status.COMPLETE, Status.DIVERGED, Status.CAPPED, Status.NAN_CONTROL)
 _COMPLETE, _DIVERGED, _CAPPED, _NAN = range(4)
 _TABLE_BITS = 16  # largest table of (fired, latched, mode) bits
 _HIST_BINS = 256  # interval histogram bins (steps) for the medians
+#: values of ``simulate_batched(path=...)``
+PATHS = ("auto", "vectorised", "per_trajectory")
+#: ``path="auto"`` runs the compiled per-trajectory loop up to this many trajectories: on
+#: 2 cores, Example 3 over 2 s, the two paths are equally fast near B = 300-400 (the
+#: vectorised loop's cost per step is mostly fixed, the per-trajectory one's grows with B)
+PER_TRAJECTORY_MAX_B = 256
 
 
 # -- result ------------------------------------------------------------------------------
@@ -128,6 +141,9 @@ class BatchResult:
         ``min_dwell``).
     rule_names : tuple of str
         ``"initial"`` and the rule names of the strategy.
+    compute_path : str
+        The path that ran (:func:`smcone.kernels.path_name`; ``"pure"`` for the vectorised
+        numpy loop).
     """
 
     t: np.ndarray
@@ -159,6 +175,7 @@ class BatchResult:
     disturbance: Disturbance = dataclasses.field(repr=False)
     disturbance_scale: np.ndarray = dataclasses.field(repr=False)
     min_dwell: float = 0.0
+    compute_path: str = "pure"
     _groups: dict = dataclasses.field(repr=False, default_factory=dict)
 
     def __len__(self) -> int:
@@ -225,7 +242,18 @@ class BatchResult:
             status=self.status_of(b), status_time=float(self.status_time[b]),
             simulator="batched", strategy=s.name, dt=self.dt, delta=s.delta,
             state_names=self.plant.state_names, trigger_grid=self.dt,
-            extras={"compute_path": "pure"})  # not compiled yet (docs/fast.md)
+            extras={"compute_path": self.compute_path})
+
+
+def rule_codes(strategy: Strategy) -> list[str]:
+    """:attr:`BatchResult.rule_names`: ``"initial"``, then each rule name of the modes'
+    rules and escape rules once, in the order they first appear."""
+    names = ["initial"]
+    for mode in strategy.modes:
+        for rule in (*mode.trigger.rules, *mode.trigger.escape):
+            if rule.name not in names:
+                names.append(rule.name)
+    return names
 
 
 # -- input checks ------------------------------------------------------------------------
@@ -242,6 +270,12 @@ def _check(plant, strategy, disturbance, X0, t_final, dt, min_dwell, max_trigger
     if strategy.surfaces.plant.n != n:
         raise ValueError(f"the strategy is built for n = {strategy.surfaces.plant.n} "
                          f"states, the plant has n = {n}")
+    if not 1 <= len(strategy.modes) <= 2:
+        raise ValueError(f"a strategy has one or two modes (outside / inside the region), "
+                         f"got {len(strategy.modes)}")
+    for mode in strategy.modes:
+        if not mode.trigger.rules:
+            raise ValueError(f"mode {mode.name!r} has no trigger rules")
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt must be a positive number, got {dt}")
     if not (t_final > 0 and math.isfinite(t_final)):
@@ -416,13 +450,7 @@ class _Plan:
     def __init__(self, strategy: Strategy, n: int, B: int, min_dwell: float) -> None:
         self.n = n
         modes = strategy.modes
-        self.M = M = len(modes)
-        if not 1 <= M <= 2:
-            raise ValueError(f"a strategy has one or two modes (outside / inside the region), "
-                             f"got {M}")
-        for mode in modes:
-            if not mode.trigger.rules:
-                raise ValueError(f"mode {mode.name!r} has no trigger rules")
+        self.M = M = len(modes)  # 1 or 2, each with rules (_check)
         sf = strategy.surfaces
         self.kb = kb = KernelBuilder(n, B)
         self.r_s = kb.proj(sf.c).i + n + 2
@@ -462,20 +490,14 @@ class _Plan:
         for r, rule in enumerate(self.rules):
             batch_of(rule)(kb, _Ref("fired", r))
         # rule names ("codes") and the mode a firing of each forces
-        self.names = ["initial"]
-        force = [-1]
-        self.code_main, self.code_esc = [], []
-        for mode in modes:
-            for group, out in ((mode.trigger.rules, self.code_main),
-                               (mode.trigger.escape, self.code_esc)):
-                codes = []
-                for rule in group:
-                    if rule.name not in self.names:
-                        self.names.append(rule.name)
-                        force.append(forced_mode(rule))
-                    codes.append(self.names.index(rule.name))
-                out.append(codes)
-        self.code_force = force
+        self.names = rule_codes(strategy)
+        self.code_force = [-1]
+        for name in self.names[1:]:  # the mode a firing forces: that of the first rule so named
+            rule = next(r for m in modes for r in (*m.trigger.rules, *m.trigger.escape)
+                        if r.name == name)
+            self.code_force.append(forced_mode(rule))
+        self.code_main = [[self.names.index(r.name) for r in m.trigger.rules] for m in modes]
+        self.code_esc = [[self.names.index(r.name) for r in m.trigger.escape] for m in modes]
         # the region test of the mode selection: the strategy's region rule (a kernel
         # that computes the same mask, if there is one, else a row of its own)
         self.region = strategy.region if M > 1 else "always"
@@ -577,7 +599,8 @@ def simulate_batched(plant: LinearPlant, strategy: Strategy, disturbance: Distur
                      X0: np.ndarray, *, t_final: float, dt: float = 1e-3,
                      min_dwell: float = 0.0, max_triggers: int = 1_000_000,
                      divergence_norm: float = 1e9, record: bool = True,
-                     disturbance_scale: Any = None, block: int = 256) -> BatchResult:
+                     disturbance_scale: Any = None, block: int = 256,
+                     path: str = "auto", threads: int | None = None) -> BatchResult:
     """Fixed-step simulation of ``B`` closed loops that differ in their initial state.
 
     Parameters
@@ -608,7 +631,21 @@ def simulate_batched(plant: LinearPlant, strategy: Strategy, disturbance: Distur
     disturbance_scale : float or array_like, shape (B,), optional
         Per-trajectory factor on ``d`` (default 1).
     block : int
-        Steps per block of the region statistics and of the step matrices.
+        Steps per block of the region statistics and of the step matrices (vectorised
+        path).
+    path : {"auto", "vectorised", "per_trajectory"}
+        ``"vectorised"``: the numpy loop over all trajectories at once (this module).
+        ``"per_trajectory"``: the fixed-step loop of ``simulate_fixed`` once per
+        trajectory (:mod:`smcone.batched_kernels`; compiled on the fast path, interpreted
+        on the pure one; a strategy that cannot be encoded runs vectorised).
+        ``"auto"`` (default): per trajectory on the fast path when ``B <=``
+        :data:`PER_TRAJECTORY_MAX_B`, where it is the faster, else vectorised
+        (docs/fast.md, "The batched simulator"). The two agree to rounding
+        (:attr:`BatchResult.compute_path` says which ran).
+    threads : int, optional
+        Threads of the per-trajectory path (the trajectories are cut into that many
+        ranges). Default: ``$SMCONE_THREADS``, else the CPUs this process may use. The
+        result does not depend on it.
 
     Returns
     -------
@@ -636,12 +673,41 @@ def simulate_batched(plant: LinearPlant, strategy: Strategy, disturbance: Distur
     """
     X0, scale = _check(plant, strategy, disturbance, X0, t_final, dt, min_dwell,
                        max_triggers, divergence_norm, disturbance_scale)
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
+                                or threads < 1):
+        raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
+    if path not in PATHS:
+        raise ValueError(f"path must be one of {', '.join(map(repr, PATHS))}, got {path!r}")
+    if path == "auto":
+        small = X0.shape[0] <= PER_TRAJECTORY_MAX_B
+        path = "per_trajectory" if kernels.ENABLED and small else "vectorised"
+    t, smap, W = _grid(plant, disturbance, float(t_final), float(dt))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        run = _BatchRun(plant, strategy, disturbance, X0, scale, float(t_final), float(dt),
-                   float(min_dwell), int(max_triggers), float(divergence_norm),
-                   bool(record), max(1, int(block)))
+        if path == "per_trajectory":
+            from . import batched_kernels
+            res = batched_kernels.run(plant, strategy, disturbance, X0, scale, t, W,
+                                      smap.Phi, smap.E[0], min_dwell=float(min_dwell),
+                                      max_triggers=int(max_triggers),
+                                      divergence_norm=float(divergence_norm),
+                                      record=bool(record), threads=threads)
+            if res is not None:
+                return res
+        run = _BatchRun(plant, strategy, disturbance, X0, scale, t, smap, W,
+                        float(min_dwell), int(max_triggers), float(divergence_norm),
+                        bool(record), max(1, int(block)))
         run.loop()
         return run.result()
+
+
+def _grid(plant: LinearPlant, disturbance: Disturbance, t_final: float,
+          dt: float) -> tuple[np.ndarray, StepMap, np.ndarray]:
+    """The grid ``k dt`` (``k <= horizon_steps``, as sim_linear), the one-step map and the
+    disturbance's forcing ``W_k`` of each step."""
+    N = horizon_steps(t_final, dt)
+    t = np.arange(N + 1) * dt
+    smap = StepMap(plant.A, plant.B, dt, block=1)
+    W = smap.forcing(smap.coefficients(disturbance, t[:-1])) if N else np.zeros((0, plant.n))
+    return t, smap, W
 
 
 #: marker for the grid time ``t_k`` in a :class:`_Program` call
@@ -720,20 +786,17 @@ class _Events:
 class _BatchRun:
     """Buffers, kernels and step loop of one batched run."""
 
-    def __init__(self, plant, strategy, disturbance, X0, scale, t_final, dt, min_dwell,
+    def __init__(self, plant, strategy, disturbance, X0, scale, t, smap, W, min_dwell,
                  max_triggers, divergence_norm, record, block):
         self.plant, self.strategy, self.disturbance = plant, strategy, disturbance
-        self.scale, self.dt, self.min_dwell = scale, dt, min_dwell
+        self.scale, self.dt, self.min_dwell = scale, smap.dt, min_dwell
         self.max_triggers, self.record, self.L = max_triggers, record, block
         self.lim2 = divergence_norm ** 2
         B, n = X0.shape
         self.B, self.n, self.X0 = B, n, X0
-        self.N = N = horizon_steps(t_final, dt)  # floor, as sim_linear
-        self.t = np.arange(N + 1) * dt
+        self.N = N = t.shape[0] - 1
+        self.t, self.W = t, W
         self.plan = plan = _Plan(strategy, n, B, min_dwell)
-        smap = StepMap(plant.A, plant.B, dt, block=1)
-        self.W = smap.forcing(smap.coefficients(disturbance, self.t[:-1])) if N else \
-            np.zeros((0, n))
         Pm = plan.projections
         F, n2 = plan.F, n + 2
         Q0 = np.zeros((F, n2))
@@ -1003,6 +1066,14 @@ class _BatchRun:
             row[idx] = False
         Y[:self.n + 2, idx] = 0.0  # x = u = w = 0: the product keeps it at 0
 
+    def _regions_of(self, idx: np.ndarray, D: np.ndarray, DS: np.ndarray) -> None:
+        """``D`` / ``D*`` membership of the stopped trajectories ``idx`` from their final
+        state (the frozen columns of the step product are zero)."""
+        sf, x = self.strategy.surfaces, self.x_final[:, idx]
+        inside = (sf.c_hat @ x) * (sf.c_check @ x) <= 0.0
+        D[idx] = inside
+        DS[idx] = inside | (np.abs(sf.c @ x) <= self.plan.delta0)
+
     # -- main loop ---------------------------------------------------------------------
     def loop(self) -> None:
         n, N, L, plan = self.n, self.N, self.L, self.plan
@@ -1052,6 +1123,7 @@ class _BatchRun:
                 if record:
                     copyto(Xrec[k], x)
                 einsum("ij,ij->j", x, x, out=nrm2)
+                bad = None
                 if not vmax(nrm2) <= lim2:  # (NaN fails too)
                     bad = np.flatnonzero(~(nrm2 <= lim2) & alive)
                     if bad.size:
@@ -1059,6 +1131,8 @@ class _BatchRun:
                 ops(t[k])
                 copyto(DBv[j], Dm)
                 copyto(DSBv[j], DSm)
+                if bad is not None and bad.size:  # their state is zeroed: test the real one
+                    self._regions_of(bad, DBv[j], DSBv[j])
                 idx = fire.nonzero()[0]
                 if idx.size:
                     trigger(Ys[p], idx, k)

@@ -108,8 +108,117 @@ def test_batched_both_paths(name):
         finally:
             kernels.set_enabled(old)
     pure, fast = out
+    assert pure.compute_path == "pure" and fast.compute_path.startswith("fast")
+    assert_same_batch(pure, fast)
     for b in range(X0.shape[0]):
         assert_same(pure.to_sim_result(b), fast.to_sim_result(b))
+
+
+_BATCH_FLOATS = ("inter_event_min", "inter_event_median", "final_norm", "first_entry_D",
+                 "first_entry_Dstar", "frac_D", "frac_Dstar", "max_abs_u", "int_u2",
+                 "trigger_norm")
+_BATCH_EXACT = ("t", "status", "status_time", "stop_index", "n_triggers", "trigger_step",
+                "trigger_traj", "trigger_code", "trigger_mode_index", "trigger_dwell",
+                "rule_names")
+
+
+def assert_same_batch(a, b, *, bits=False):
+    """Two BatchResults: statuses, stops, counts and the event log equal; the float
+    summaries to 1e-12 relative, ``trigger_u`` to 1e-12 of the largest |u| (``bits``: all
+    equal)."""
+    for name in _BATCH_EXACT + (_BATCH_FLOATS + ("trigger_u",) if bits else ()):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    if not bits:
+        for name in _BATCH_FLOATS:
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12,
+                                       atol=0, err_msg=name)
+        us = max(float(np.abs(a.trigger_u).max()), 1e-300)
+        np.testing.assert_allclose(a.trigger_u, b.trigger_u, rtol=1e-12, atol=1e-12 * us)
+    if a.x is not None or b.x is not None:
+        xs = max(float(np.abs(a.x).max()), 1e-300)
+        rtol, atol = (0, 0) if bits else (1e-12, 1e-12 * xs)
+        np.testing.assert_allclose(a.x, b.x, rtol=rtol, atol=atol)
+
+
+def _example3_batch(B, t_final):
+    su = setup(scenario.load("example3"))
+    X0 = su.x0 * np.random.default_rng(1).uniform(0.5, 1.5, (B, su.plant.n))
+    return su, X0, dict(t_final=t_final, dt=1e-3)
+
+
+def test_per_trajectory_batch_is_the_compiled_fixed_step_loop():
+    """Trajectory b of a compiled per-trajectory batch is the compiled ``simulate_fixed``
+    from X0[b]: the same step map, controller step and stops (the initial sample is taken
+    in Python there, with numpy's dot: u to an ulp)."""
+    su, X0, kw = _example3_batch(6, 1.5)
+    old = kernels.set_enabled(True)
+    try:
+        res = simulate_batched(su.plant, su.strategy, su.disturbance, X0, **kw,
+                               path="per_trajectory")
+        for b in range(X0.shape[0]):
+            ref = simulate_fixed(su.plant, su.controller(), su.disturbance, X0[b], **kw)
+            got = res.to_sim_result(b)
+            np.testing.assert_array_equal(got.trigger_times, ref.trigger_times)
+            np.testing.assert_array_equal(got.trigger_rule, ref.trigger_rule)
+            np.testing.assert_array_equal(got.trigger_mode, ref.trigger_mode)
+            np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=1e-13 * np.abs(ref.x).max())
+            np.testing.assert_allclose(got.u, ref.u, rtol=1e-14, atol=0)
+    finally:
+        kernels.set_enabled(old)
+
+
+def test_per_trajectory_batch_does_not_depend_on_threads_and_buffers():
+    """1, 2 and 3 threads give the same bits; the event buffers (64 events a trajectory
+    at first) grow several times on the way (Example 3: ~200 triggers a second)."""
+    su, X0, kw = _example3_batch(5, 2.0)
+    old = kernels.set_enabled(True)
+    try:
+        runs = [simulate_batched(su.plant, su.strategy, su.disturbance, X0, **kw,
+                                 path="per_trajectory", threads=th) for th in (1, 2, 3)]
+    finally:
+        kernels.set_enabled(old)
+    assert runs[0].n_triggers.min() > 4 * 64
+    for r in runs[1:]:
+        assert_same_batch(runs[0], r, bits=True)
+
+
+def test_batched_auto_path_by_batch_size(monkeypatch):
+    from smcone import sim_batched
+
+    su, X0, kw = _example3_batch(4, 0.05)
+    monkeypatch.setattr(sim_batched, "PER_TRAJECTORY_MAX_B", 3)
+    old = kernels.set_enabled(True)
+    try:
+        small = simulate_batched(su.plant, su.strategy, su.disturbance, X0[:3], **kw)
+        large = simulate_batched(su.plant, su.strategy, su.disturbance, X0, **kw)
+    finally:
+        kernels.set_enabled(old)
+    assert small.compute_path.startswith("fast") and large.compute_path == "pure"
+    with kernels.pure_path():
+        assert simulate_batched(su.plant, su.strategy, su.disturbance, X0[:3],
+                                **kw).compute_path == "pure"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(path="compiled"), "path must be one of 'auto', 'vectorised', 'per_trajectory'"),
+    (dict(threads=0), "threads must be an integer >= 1"),
+    (dict(threads=1.5), "threads must be an integer >= 1"),
+])
+def test_batched_path_arguments(kwargs, match):
+    su, X0, kw = _example3_batch(2, 0.05)
+    with pytest.raises(ValueError, match=match):
+        simulate_batched(su.plant, su.strategy, su.disturbance, X0, **kw, **kwargs)
+
+
+@pytest.mark.parametrize("env", ["two", "0"])
+def test_smcone_threads_must_be_a_positive_integer(monkeypatch, env):
+    from smcone import batched_kernels
+
+    monkeypatch.setenv("SMCONE_THREADS", env)
+    with pytest.raises(ValueError, match="SMCONE_THREADS must be an integer >= 1"):
+        batched_kernels.default_threads()
+    monkeypatch.setenv("SMCONE_THREADS", "3")
+    assert batched_kernels.default_threads() == 3
 
 
 @pytest.mark.parametrize("name", MUJOCO)

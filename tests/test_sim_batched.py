@@ -19,6 +19,10 @@ point and takes ``q^T x`` from ``q^T Φ``), which leaves differences of order
 ``1e-15`` relative. Trigger instants must be identical. Only a guard within rounding of
 zero at a grid point could make two runs part; :func:`assert_same_run` allows that, and
 compares up to the parting point, only when it finds such a guard.
+
+Every test runs on both paths of the simulator (the module fixture ``batched_path``): the
+vectorised numpy loop and the per-trajectory loop of :mod:`smcone.batched_kernels`
+(compiled when numba is installed, interpreted otherwise).
 """
 
 from __future__ import annotations
@@ -29,12 +33,13 @@ import math
 import numpy as np
 import pytest
 
-from smcone import scenario
+import smcone.sim_batched as sim_batched
+from smcone import kernels, scenario
 from smcone.build import setup
 from smcone.discretize import StepMap
 from smcone.disturbances import Zero
 from smcone.result import SimResult, Status
-from smcone.sim_batched import BatchResult, simulate_batched
+from smcone.sim_batched import BatchResult
 from smcone.sim_linear import simulate_fixed
 from smcone.strategy import Controller, Mode, Strategy, build_strategy
 from smcone.triggers import AnyOf, Sample
@@ -55,6 +60,25 @@ STRATEGY_CASES = [
     ("periodic", {"period": 0.01}),
 ]
 EXAMPLES = ("example1", "example2", "example3")
+
+
+_path = "auto"
+
+
+@pytest.fixture(scope="module", params=["vectorised", "per_trajectory"], autouse=True)
+def batched_path(request):
+    """The path every ``simulate_batched`` call of this module runs."""
+    global _path
+    _path = request.param
+    yield request.param
+    _path = "auto"
+
+
+def simulate_batched(*args, **kwargs) -> BatchResult:
+    """``sim_batched.simulate_batched`` on the path of the module fixture."""
+    res = sim_batched.simulate_batched(*args, path=_path, **kwargs)
+    assert (res.compute_path == "pure") == (_path == "vectorised" or not kernels.ENABLED)
+    return res
 
 
 # -- oracle and helpers --------------------------------------------------------------------

@@ -43,6 +43,7 @@ def _init_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for any BLAS loaded later
+    os.environ["SMCONE_THREADS"] = "1"  # the batched simulator's threads: the pool fills the cores
     blas.set_threads(1)
 
 
