@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -39,7 +40,7 @@ from . import compiled, kernels
 from .compiled import after_trigger_status, mode_guards, quiet, step_guarded, trigger, zoh_step
 from .result import Status
 
-__all__ = ["run", "batch_loop", "time_order", "default_threads"]
+__all__ = ["run", "batch_loop", "time_order", "default_threads", "CHUNK"]
 
 # per-trajectory integer outputs (oi columns) and float outputs (of columns)
 _STATUS, _STOP, _NTRIG, _ENT_D, _ENT_DS, _CNT_D, _CNT_DS = range(7)
@@ -90,7 +91,7 @@ def batch_loop(Phi, E0, W, t, X0, scale, N: int, lim2: float, P, S, L, code_of_r
     (inter-event min / median in s, final ``|x|``, ``max |u|``, ``∫u² dt``); the events from
     ``pos`` on: ``ev_i`` (step, trajectory, rule code, mode), ``ev_f`` (``u``, ``|x_i|``),
     ``ev_d`` (postponed by the dwell); ``Xrec[k, b]`` when ``record``. Returns ``(b, pos)``:
-    ``b < b1`` when the event buffers cannot hold one more whole trajectory.
+    ``b < b1`` when the event buffers cannot hold one more whole trajectory (from ``pos``).
     """
     ri, rf, rv, mi, mf, mv, si, sf, sv = P
     xi, fs, st, lat, first, g, rs, cs, ps = S
@@ -236,20 +237,31 @@ def time_order(steps, N: int):
     return perm
 
 
+#: most trajectories in one kernel call: between calls Python sees Ctrl-C, and a thread
+#: sees that another one failed
+CHUNK = 16
+
+
 def _range(plan, arrays, Phi, E0, W, t, X0, scale, N, lim2, code_of_row, b0, b1, oi, of,
-           Xrec, record, cap):
-    """Run trajectories ``b0 .. b1 - 1`` on one thread; their events, in trajectory order."""
+           Xrec, record, cap, per, stop):
+    """Run trajectories ``b0 .. b1 - 1`` on one thread, :data:`CHUNK` at a time, until
+    done or ``stop`` is set; their events, in trajectory order, as a list of buffers."""
     ctrl_state, log = arrays
     parts = []
-    b = b0
-    while b < b1:
-        ev_i = np.empty((cap, 4), dtype=np.int64)
-        ev_f = np.empty((cap, 2))
-        ev_d = np.empty(cap, dtype=np.bool_)
+
+    def buffers(size):
+        return (np.empty((size, 4), dtype=np.int64), np.empty((size, 2)),
+                np.empty(size, dtype=np.bool_))
+    ev = buffers(cap)
+    pos, b = 0, b0
+    while b < b1 and not stop.is_set():
+        if pos + per > cap:  # this buffer cannot hold one more trajectory: a new one
+            parts.append((ev[0][:pos], ev[1][:pos], ev[2][:pos]))
+            cap *= 2
+            ev, pos = buffers(cap), 0
         b, pos = batch_loop(Phi, E0, W, t, X0, scale, N, lim2, plan.arrays, ctrl_state, log,
-                            code_of_row, b, b1, oi, of, ev_i, ev_f, ev_d, 0, Xrec, record)
-        parts.append((ev_i[:pos], ev_f[:pos], ev_d[:pos]))
-        cap *= 2
+                            code_of_row, b, min(b1, b + CHUNK), oi, of, *ev, pos, Xrec, record)
+    parts.append((ev[0][:pos], ev[1][:pos], ev[2][:pos]))
     return parts
 
 
@@ -286,20 +298,32 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
         ctrl.reset(0.0, X0[0])
         arrays.append(compiled.state_from(ctrl, plan, per + 1))
 
+    stop = threading.Event()
+
     def one(j):
         b0, b1 = int(cut[j]), int(cut[j + 1])
         cap = max(per, min((b1 - b0) * per, 64 * (b1 - b0)))
         # a thread does not inherit the caller's np.errstate (the interpreted loop's
         # overflows and NaN are statuses, not warnings)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return _range(plan, arrays[j], Phi, E0, W, t, X0, scale, N, lim2, code_of_row,
-                          b0, b1, oi, of, Xrec, record, cap)
+        try:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                return _range(plan, arrays[j], Phi, E0, W, t, X0, scale, N, lim2,
+                              code_of_row, b0, b1, oi, of, Xrec, record, cap, per, stop)
+        except BaseException:  # the other threads stop at their next chunk
+            stop.set()
+            raise
 
     if nt == 1:
         parts = one(0)
     else:
-        with ThreadPoolExecutor(nt) as ex:
+        ex = ThreadPoolExecutor(nt)
+        try:
             parts = [p for ps in ex.map(one, range(nt)) for p in ps]
+        except BaseException:  # Ctrl-C here, or a thread's error: the others stop too
+            stop.set()
+            raise
+        finally:
+            ex.shutdown(wait=True)
     ev_i = np.concatenate([p[0] for p in parts])
     ev_f = np.concatenate([p[1] for p in parts])
     ev_d = np.concatenate([p[2] for p in parts])

@@ -253,25 +253,22 @@ def state_from(ctrl: Controller, plan: Plan, cap: int):
 def sample_constants(ri, rf, rv, mi, xi, fs, st, rs) -> None:
     """Per-sample constants of the current mode's size rules (``c^T A x_i``, thresholds)."""
     m = st[0]
-    lo, hi = mi[m, 0], mi[m, 0] + mi[m, 2]
-    for row in range(ri.shape[0]):
-        if not (lo <= row < hi):  # children of this mode's BothAt rows too
-            ok = False
-            for p in range(lo, hi):
-                if ri[p, 0] == BOTH and ri[p, 1] <= row < ri[p, 1] + ri[p, 2]:
-                    ok = True
-            if not ok:
-                continue
-        code = ri[row, 0]
-        if code == SIZE_REL or code == SIZE_ABS:
-            ref = 0.0
-            for i in range(xi.shape[0]):
-                ref += rv[row, 0, i] * xi[i]
-            rs[row, 0] = ref
-            if code == SIZE_REL:
-                rs[row, 1] = rf[row, 0] * fs[1] + rf[row, 1]
-            else:
-                rs[row, 1] = rf[row, 0]
+    start = mi[m, 0]
+    for p in range(start, start + mi[m, 2]):  # the mode's rows, and its BothAt rows' children
+        lo, hi = p, p + 1
+        if ri[p, 0] == BOTH:
+            lo, hi = ri[p, 1], ri[p, 1] + ri[p, 2]
+        for row in range(lo, hi):
+            code = ri[row, 0]
+            if code == SIZE_REL or code == SIZE_ABS:
+                ref = 0.0
+                for i in range(xi.shape[0]):
+                    ref += rv[row, 0, i] * xi[i]
+                rs[row, 0] = ref
+                if code == SIZE_REL:
+                    rs[row, 1] = rf[row, 0] * fs[1] + rf[row, 1]
+                else:
+                    rs[row, 1] = rf[row, 0]
 
 
 @kernels.helper

@@ -182,6 +182,39 @@ def test_per_trajectory_batch_does_not_depend_on_threads_and_buffers():
         assert_same_batch(runs[0], r, bits=True)
 
 
+def test_per_trajectory_batch_stops_every_thread_on_an_error(monkeypatch):
+    """A kernel call that raises (as Ctrl-C between two calls would) ends the run: the
+    other thread starts no further chunk of trajectories, and the error propagates."""
+    import threading
+
+    from smcone import batched_kernels
+
+    su, X0, kw = _example3_batch(32 * batched_kernels.CHUNK, 0.05)
+    real = batched_kernels.batch_loop
+    calls = [0]
+    lock = threading.Lock()
+
+    def flaky(*args):
+        with lock:
+            calls[0] += 1
+            third = calls[0] == 3
+        if third:
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(batched_kernels, "batch_loop", flaky)
+    old = kernels.set_enabled(True)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            simulate_batched(su.plant, su.strategy, su.disturbance, X0, **kw,
+                             path="per_trajectory", threads=2)
+    finally:
+        kernels.set_enabled(old)
+    # without the stop: 17 or more (16 chunks a thread); with it the third call, the other
+    # thread's call in flight and at most one it started before the flag was set
+    assert calls[0] <= 5
+
+
 def test_batched_auto_path_by_batch_size(monkeypatch):
     from smcone import sim_batched
 
