@@ -32,7 +32,7 @@ def main() -> None:
         for B in (10, 30, 100, 300, 1000):
             X0 = su.x0 * np.random.default_rng(0).uniform(0.5, 1.5, (B, su.plant.n))
 
-            def go(kw):
+            def go(kw, X0=X0):
                 return simulate_batched(su.plant, su.strategy, su.disturbance, X0,
                                         t_final=t_final, dt=dt, record=False, **kw)
             for kw in cases.values():  # warm-up (compiled kernels loaded)
