@@ -195,7 +195,8 @@ import time, warnings
 warnings.simplefilter("ignore")
 t0 = time.perf_counter()
 from smcone import kernels, scenario
-from smcone.build import run
+from smcone.build import run, setup
+from smcone.sim_batched import simulate_batched
 kernels.set_enabled(True)
 t_import = time.perf_counter() - t0
 def calls():
@@ -203,6 +204,9 @@ def calls():
         run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
     run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
     run(scenario.load("quadrotor_6dof", ["t_final=0.05"]))
+    su = setup(scenario.load("example3"))
+    simulate_batched(su.plant, su.strategy, su.disturbance, su.x0, t_final=0.05, dt=1e-3,
+                     path="per_trajectory")
 t0 = time.perf_counter(); calls(); first = time.perf_counter() - t0
 t0 = time.perf_counter(); calls(); warm = time.perf_counter() - t0
 print(first - warm)
@@ -211,10 +215,16 @@ print(first - warm)
 
 def warm_up() -> None:
     """Call every compiled kernel once (compiling or loading it), outside any timing."""
+    from smcone.build import setup
+    from smcone.sim_batched import simulate_batched
+
     for sim in ("fixed", "exact"):
         run(scenario.load("example3", ["t_final=0.2"]), simulator=sim)
     run(scenario.load("quadrotor_mujoco", ["t_final=0.05"]))
     run(scenario.load("quadrotor_6dof", ["t_final=0.05"]))
+    su = setup(scenario.load("example3"))
+    simulate_batched(su.plant, su.strategy, su.disturbance, su.x0, t_final=0.05, dt=1e-3,
+                     path="per_trajectory")
 
 
 def compile_cost() -> dict[str, float]:
