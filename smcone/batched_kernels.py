@@ -270,7 +270,7 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
     """:func:`~smcone.sim_batched.simulate_batched` on the compiled path; ``None`` when the
     strategy cannot be encoded (:func:`smcone.compiled.why_not`): the caller then runs the
     vectorised path."""
-    from .sim_batched import BatchResult, rule_codes
+    from .batch_result import BatchResult, rule_codes
     from .strategy import Controller
 
     ctrl = Controller(strategy, min_dwell=min_dwell, max_triggers=max_triggers,
