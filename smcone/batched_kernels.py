@@ -243,9 +243,9 @@ CHUNK = 16
 
 
 def _range(plan, arrays, Phi, E0, W, t, X0, scale, N, lim2, code_of_row, b0, b1, oi, of,
-           Xrec, record, cap, per, stop):
+           Xrec, record, cap, per, halt):
     """Run trajectories ``b0 .. b1 - 1`` on one thread, :data:`CHUNK` at a time, until
-    done or ``stop`` is set; their events, in trajectory order, as a list of buffers."""
+    done or ``halt`` is set; their events, in trajectory order, as a list of buffers."""
     ctrl_state, log = arrays
     parts = []
 
@@ -254,7 +254,7 @@ def _range(plan, arrays, Phi, E0, W, t, X0, scale, N, lim2, code_of_row, b0, b1,
                 np.empty(size, dtype=np.bool_))
     ev = buffers(cap)
     pos, b = 0, b0
-    while b < b1 and not stop.is_set():
+    while b < b1 and not halt.is_set():
         if pos + per > cap:  # this buffer cannot hold one more trajectory: a new one
             parts.append((ev[0][:pos], ev[1][:pos], ev[2][:pos]))
             cap *= 2
@@ -267,9 +267,10 @@ def _range(plan, arrays, Phi, E0, W, t, X0, scale, N, lim2, code_of_row, b0, b1,
 
 def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, max_triggers,
         divergence_norm, record, threads=None):
-    """:func:`~smcone.sim_batched.simulate_batched` on the compiled path; ``None`` when the
-    strategy cannot be encoded (:func:`smcone.compiled.why_not`): the caller then runs the
-    vectorised path."""
+    """:func:`~smcone.sim_batched.simulate_batched` with ``path="per_trajectory"`` (compiled
+    when :data:`smcone.kernels.ENABLED`, else interpreted); ``None`` when the strategy
+    cannot be encoded (:func:`smcone.compiled.why_not`): the caller then runs the
+    vectorised loop."""
     from .batch_result import BatchResult, rule_codes
     from .strategy import Controller
 
@@ -298,7 +299,7 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
         ctrl.reset(0.0, X0[0])
         arrays.append(compiled.state_from(ctrl, plan, per + 1))
 
-    stop = threading.Event()
+    halt = threading.Event()  # set when any thread or the caller fails
 
     def one(j):
         b0, b1 = int(cut[j]), int(cut[j + 1])
@@ -308,9 +309,9 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
         try:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 return _range(plan, arrays[j], Phi, E0, W, t, X0, scale, N, lim2,
-                              code_of_row, b0, b1, oi, of, Xrec, record, cap, per, stop)
+                              code_of_row, b0, b1, oi, of, Xrec, record, cap, per, halt)
         except BaseException:  # the other threads stop at their next chunk
-            stop.set()
+            halt.set()
             raise
 
     if nt == 1:
@@ -320,7 +321,7 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
         try:
             parts = [p for ps in ex.map(one, range(nt)) for p in ps]
         except BaseException:  # Ctrl-C here, or a thread's error: the others stop too
-            stop.set()
+            halt.set()
             raise
         finally:
             ex.shutdown(wait=True)
