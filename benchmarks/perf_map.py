@@ -49,7 +49,8 @@ def main() -> None:
                     entries.append((addr, fn))
     entries.sort()
     with open(f"/tmp/perf-{os.getpid()}.map", "w") as fh:
-        for (a, fn), (b, _) in zip(entries, entries[1:] + [(entries[-1][0] + 4096, "")]):
+        ends = [a for a, _ in entries[1:]] + [entries[-1][0] + 4096]  # the last: a guess
+        for (a, fn), b in zip(entries, ends, strict=True):
             fh.write(f"{a:x} {b - a:x} {fn}\n")
     print(f"{len(entries)} compiled functions named in /tmp/perf-{os.getpid()}.map",
           file=sys.stderr)
