@@ -156,31 +156,26 @@ def main() -> None:
     su3 = setup(ex3)
     n_traj, t_b = 1000, 2.0
     X0 = su3.x0 * np.random.default_rng(0).uniform(0.5, 1.5, (n_traj, su3.plant.n))
-    el_b = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
-                                         t_final=t_b, dt=ex3["dt"], record=False),
-                args.repeat)
-    out["batched_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_b
-    out["batched_seconds"] = el_b
+    steps = round(t_b / ex3["dt"])
+
+    def batch_rate(B: int, **kw) -> float:
+        """Trajectory-steps/s of ``simulate_batched`` on the first B states, best of repeat."""
+        el = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0[:B],
+                                           t_final=t_b, dt=ex3["dt"], record=False, **kw),
+                  args.repeat)
+        return B * steps / el
+
+    out["batched_traj_steps_per_s"] = batch_rate(n_traj)
+    out["batched_seconds"] = n_traj * steps / out["batched_traj_steps_per_s"]
     with blas.single_thread():  # as the registered simulator runs
-        el_p = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
-                                             t_final=t_b, dt=ex3["dt"], record=False,
-                                             path="per_trajectory"), args.repeat)
-        out["batched_per_trajectory_traj_steps_per_s"] = n_traj * round(t_b / ex3["dt"]) / el_p
-        el_s = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance,
-                                             X0[:100], t_final=t_b, dt=ex3["dt"],
-                                             record=False), args.repeat)
-        out["batched_small_traj_steps_per_s"] = 100 * round(t_b / ex3["dt"]) / el_s
+        out["batched_per_trajectory_traj_steps_per_s"] = batch_rate(n_traj,
+                                                                    path="per_trajectory")
+        out["batched_small_traj_steps_per_s"] = batch_rate(100)
     if args.both_paths:
         with kernels.pure_path():
-            el_b = best(lambda: simulate_batched(su3.plant, su3.strategy, su3.disturbance, X0,
-                                                 t_final=t_b, dt=ex3["dt"], record=False),
-                        args.repeat)
-            out["batched_traj_steps_per_s_pure"] = n_traj * round(t_b / ex3["dt"]) / el_b
+            out["batched_traj_steps_per_s_pure"] = batch_rate(n_traj)
             with blas.single_thread():
-                el_s = best(lambda: simulate_batched(su3.plant, su3.strategy,
-                                                     su3.disturbance, X0[:100], t_final=t_b,
-                                                     dt=ex3["dt"], record=False), args.repeat)
-            out["batched_small_traj_steps_per_s_pure"] = 100 * round(t_b / ex3["dt"]) / el_s
+                out["batched_small_traj_steps_per_s_pure"] = batch_rate(100)
     out.update(outputs_share(args.repeat))
     if not args.no_sweep:
         out.update(sweep_speedup(args.repeat))
