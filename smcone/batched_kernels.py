@@ -39,6 +39,7 @@ import numpy as np
 from . import compiled, kernels
 from .compiled import after_trigger_status, mode_guards, quiet, step_guarded, trigger, zoh_step
 from .result import Status
+from .strategy import in_region
 
 __all__ = ["run", "batch_loop", "time_order", "default_threads", "CHUNK"]
 
@@ -68,7 +69,7 @@ def default_threads() -> int:
 
 @kernels.helper
 def in_regions(x, sv, delta: float) -> tuple[bool, bool]:
-    """``(x in D, x in D*)``: ``ŝ š <= 0``; that or ``|s| <= δ`` (NaN: neither)."""
+    """``(x in D, x in D*)`` by :func:`~smcone.strategy.in_region` (cone; practical cone)."""
     s = 0.0
     sh = 0.0
     sc = 0.0
@@ -76,8 +77,7 @@ def in_regions(x, sv, delta: float) -> tuple[bool, bool]:
         s += sv[0, i] * x[i]
         sh += sv[1, i] * x[i]
         sc += sv[2, i] * x[i]
-    d = sh * sc <= 0.0
-    return d, d or abs(s) <= delta
+    return in_region(1, sh, sc, s, delta), in_region(2, sh, sc, s, delta)
 
 
 @kernels.kernel
@@ -140,6 +140,9 @@ def batch_loop(Phi, E0, W, t, X0, scale, N: int, lim2: float, P, S, L, code_of_r
         code = 0
         stop = N
         x, xp = xb, xa
+        nrm2 = 0.0  # |x|^2 of the state in xp
+        for i in range(n):
+            nrm2 += xp[i] * xp[i]
         for k in range(N):
             zoh_step(Phi, E0, W, k, w, xp, u, x)
             if record:
@@ -210,9 +213,6 @@ def batch_loop(Phi, E0, W, t, X0, scale, N: int, lim2: float, P, S, L, code_of_r
         else:
             of[b, _IV_MIN] = math.nan
             of[b, _IV_MED] = math.nan
-        nrm2 = 0.0
-        for i in range(n):
-            nrm2 += xp[i] * xp[i]
         of[b, _NORM] = math.sqrt(nrm2)
         of[b, _MAX_U] = max_u
         of[b, _INT_U2] = acc * dt + u * u * ((stop - klast) * dt)
@@ -294,10 +294,10 @@ def run(plant, strategy, disturbance, X0, scale, t, W, Phi, E0, *, min_dwell, ma
     lim2 = float(divergence_norm) ** 2
     X0 = np.ascontiguousarray(X0, dtype=float)
 
-    arrays = []  # each thread's controller arrays (the kernel resets them per trajectory)
-    for _ in range(nt):
-        ctrl.reset(0.0, X0[0])
-        arrays.append(compiled.state_from(ctrl, plan, per + 1))
+    # each thread's controller arrays, fresh from one reset (the kernel resets them per
+    # trajectory; the reset here gives their shapes)
+    ctrl.reset(0.0, X0[0])
+    arrays = [compiled.state_from(ctrl, plan, per + 1) for _ in range(nt)]
 
     halt = threading.Event()  # set when any thread or the caller fails
 

@@ -73,7 +73,7 @@ from .disturbances import Disturbance
 from .laws import ControlLaw
 from .plant import LinearPlant
 from .result import Status, horizon_steps
-from .strategy import Strategy, select_mode
+from .strategy import Strategy, in_region, select_mode
 from .triggers import NEVER, RegionRule, batch_of, decide, dwell_threshold, forced_mode
 
 __all__ = ["BatchResult", "simulate_batched", "KernelBuilder", "PATHS", "PER_TRAJECTORY_MAX_B",
@@ -910,9 +910,9 @@ class _BatchRun:
         """``D`` / ``D*`` membership of the stopped trajectories ``idx`` from their final
         state (the frozen columns of the step product are zero)."""
         sf, x = self.strategy.surfaces, self.x_final[:, idx]
-        inside = (sf.c_hat @ x) * (sf.c_check @ x) <= 0.0
-        D[idx] = inside
-        DS[idx] = inside | (np.abs(sf.c @ x) <= self.plan.delta0)
+        for b, s, sh, sc in zip(idx, sf.c @ x, sf.c_hat @ x, sf.c_check @ x, strict=True):
+            D[b] = in_region(1, sh, sc, s, self.plan.delta0)
+            DS[b] = in_region(2, sh, sc, s, self.plan.delta0)
 
     # -- main loop ---------------------------------------------------------------------
     def loop(self) -> None:
