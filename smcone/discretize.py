@@ -92,8 +92,15 @@ class StepMap:
 
     # -- disturbance -----------------------------------------------------------------------
     def coefficients(self, disturbance, t0: np.ndarray) -> np.ndarray:
-        """Cubic coefficients of ``d`` on each step starting at ``t0``, shape (N, 4)."""
-        D = disturbance(t0[:, None] + self.dt * NODES[None, :])
+        """Cubic coefficients of ``d`` on each step starting at ``t0``, shape (N, 4).
+
+        ``d`` at the nodes of every step comes from ``disturbance.at_offsets`` (a
+        :class:`~smcone.disturbances.Disturbance`; a kind may evaluate its lattice in a
+        cheaper form), or from calling it on the lattice.
+        """
+        nodes = self.dt * NODES
+        at = getattr(disturbance, "at_offsets", None)  # a Disturbance has it; a plain callable
+        D = at(t0, nodes) if at is not None else disturbance(t0[:, None] + nodes[None, :])
         return np.asarray(D, dtype=float) @ self._Vinv_T
 
     def forcing(self, coef: np.ndarray) -> np.ndarray:

@@ -3,8 +3,9 @@
 Each disturbance is a frozen dataclass, vectorised over time: ``d(t)`` accepts a float or
 an array of times (s) and returns the same shape. The MuJoCo loop feeds ``u + d(t)`` to
 the pitch actuator; the linear simulators integrate ``B (u + d)`` exactly for ``u`` and
-to fourth order for ``d`` (see :mod:`smcone.discretize`). A new kind is one class here
-plus one entry in :data:`DISTURBANCES`.
+to fourth order for ``d`` (see :mod:`smcone.discretize`), from ``d`` at four points a
+step (:meth:`Disturbance.at_offsets`; a kind may override it with a cheaper form of the
+same values). A new kind is one class here plus one entry in :data:`DISTURBANCES`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,17 @@ class Disturbance:
     def peak(self) -> float:
         """An upper bound on ``|d(t)|`` over all ``t``."""
         raise NotImplementedError
+
+    def at_offsets(self, t0: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """``d(t0[k] + offsets[j])``, shape ``(len(t0), len(offsets))``: ``d`` on a lattice.
+
+        The linear simulators' step maps take ``d`` at a few points inside every step
+        (:meth:`smcone.discretize.StepMap.coefficients`). This default evaluates
+        :meth:`__call__` on the lattice; a kind with a cheaper form overrides it.
+        """
+        t0 = np.asarray(t0, dtype=float).reshape(-1)
+        offsets = np.asarray(offsets, dtype=float).reshape(-1)
+        return np.asarray(self(t0[:, None] + offsets[None, :]), dtype=float)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +79,27 @@ class Sinusoid(Disturbance):
     @property
     def peak(self) -> float:
         return abs(self.amplitude) + abs(self.offset)
+
+    def at_offsets(self, t0: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """``d`` on the lattice ``t0[k] + offsets[j]`` by the angle-addition formula.
+
+        ``sin(θ_k + ω s_j) = sin θ_k cos ω s_j + cos θ_k sin ω s_j`` with
+        ``θ_k = ω t0[k] + phase``: one ``sin`` and one ``cos`` a row instead of one ``sin``
+        a point (the step maps take four points a step). Equal to :meth:`__call__` at
+        ``t0 + s`` to rounding: a few units in the last place of ``amplitude`` times
+        ``max(1, |ω t|)`` (the phase's own rounding, which both forms carry).
+        """
+        t0 = np.asarray(t0, dtype=float).reshape(-1)
+        ws = self.omega * np.asarray(offsets, dtype=float).reshape(-1)
+        theta = self.omega * t0
+        theta += self.phase
+        sc = np.empty((2, theta.size))
+        np.sin(theta, out=sc[0])
+        np.cos(theta, out=sc[1])
+        out = sc.T @ (self.amplitude * np.array([np.cos(ws), np.sin(ws)]))
+        if self.offset:
+            out += self.offset
+        return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -74,6 +74,26 @@ def test_zoh_map_matches_solve_ivp(A, B, d):
     np.testing.assert_allclose(X, ref, rtol=0, atol=1e-8 * scale)
 
 
+
+@pytest.mark.parametrize("d", [Sinusoid(amplitude=0.5, omega=0.08 * np.pi, phase=np.pi / 2),
+                               Sinusoid(amplitude=-2.0, omega=300.0, phase=0.3, offset=0.7)])
+def test_sinusoid_lattice_is_its_values(d):
+    """``Sinusoid.at_offsets`` (angle addition, used by the step maps) is ``d(t0 + s)``.
+
+    Both forms round the phase ``ω t``: allow 8 ulps of ``|amplitude| max(1, |ω t|)``.
+    A wrong rotation (a sign, sin for cos) is off by O(amplitude).
+    """
+    t0 = np.concatenate([np.arange(2000) * 1e-3, [123.456, 1e3]])
+    offs = 1e-3 * np.array([0.0381, 0.3087, 0.6913, 0.9619])
+    got = d.at_offsets(t0, offs)
+    want = d(t0[:, None] + offs[None, :])
+    assert got.shape == want.shape == (t0.size, offs.size)
+    tol = 8 * np.finfo(float).eps * abs(d.amplitude) * np.maximum(1.0, abs(d.omega) * t0)
+    assert np.all(np.abs(got - want) <= tol[:, None] + 8 * np.finfo(float).eps * abs(d.offset))
+    # the default (any other kind) is __call__ on the lattice, bit for bit
+    from smcone.disturbances import Disturbance
+    np.testing.assert_array_equal(Disturbance.at_offsets(d, t0, offs), want)
+
 def test_segment_matches_solve_ivp_off_grid():
     # The event locator evaluates the state between grid points from an off-grid start.
     d = Sinusoid(amplitude=0.1, omega=10.0)
