@@ -165,7 +165,7 @@ def cmd_model_export(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from .recording import serve_web, view
+    from .viewer import serve_web, view
 
     if not args.web:
         view(Path(args.run_dir), wait=True)

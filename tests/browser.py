@@ -193,7 +193,7 @@ class Chromium:
             self._ws = None
         # End the whole group (renderer, GPU and zygote processes outlive the leader) and
         # wait until none of it is left.
-        from smcone.recording import _group_alive
+        from smcone.viewer import _group_alive
 
         for sig in (signal.SIGTERM, signal.SIGKILL):
             if not _group_alive(self.process.pid, self.process):

@@ -16,7 +16,7 @@ import pytest
 import rerun as rr
 import rerun.blueprint as rrb
 
-from smcone import recording
+from smcone import recording, viewer
 from smcone.result import SimResult, Status, TriggerLog
 
 QUAD_XML = r"""
@@ -399,9 +399,14 @@ class TestViewerEntryPoints:
             def __init__(self, cmd):
                 calls.append(cmd)
 
-        monkeypatch.setattr(recording.subprocess, "Popen", FakePopen)
+        monkeypatch.setattr(viewer.subprocess, "Popen", FakePopen)
         recording.view(linear_rrd[1].parent)
         assert calls == [[sys.executable, "-m", "rerun", str(linear_rrd[1])]]
+
+    def test_opening_is_the_viewer_modules(self):
+        # recording re-exports smcone.viewer's names: one function each, not two.
+        for name in ("view", "serve_web", "WebViewer", "rrd_path", "RRD_NAME"):
+            assert getattr(recording, name) is getattr(viewer, name), name
 
     def test_spawn_sends_same_content(self, monkeypatch, tmp_path):
         # No viewer headless: redirect spawn to a file sink and compare with write_recording.
