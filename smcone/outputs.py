@@ -33,7 +33,8 @@ from .result import SimResult
 
 __all__ = ["prepare_dir", "staged_dir", "write_json", "write_text", "write_trajectory",
            "atomic_path",
-           "file_mode", "check_out", "lock_out", "Terminated", "sigterm_raises"]
+           "file_mode", "check_out", "lock_out", "Terminated", "sigterm_raises",
+           "interrupts_deferred"]
 
 
 class Terminated(BaseException):
@@ -208,6 +209,40 @@ def sigterm_raises() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM wait until it ends (main thread only).
+
+    For a write that an exception must not stop midway: ``np.savez_compressed``
+    interrupted inside the close of a zip member leaves the archive with an open write
+    handle, and its own clean-up then raises ``ValueError`` in place of the interrupt
+    (exit 1 and a traceback instead of 130 / 143, seen 2 in 25 times in
+    ``test_signal_keeps_the_earlier_folder_and_exits_with_one_line``). A signal that
+    arrives in the block is delivered again as the block ends, to the handler in force
+    before it (``KeyboardInterrupt``, :class:`Terminated`, ignored, or the default). So
+    an interrupt waits at most as long as the write. Outside the main thread, or where a
+    handler was installed outside Python (it could not be put back), nothing is deferred.
+    """
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    if (threading.current_thread() is not threading.main_thread()
+            or any(signal.getsignal(s) is None for s in sigs)):
+        yield
+        return
+    pending: list[int] = []
+
+    def record(signum, frame):
+        pending.append(signum)
+
+    old = {s: signal.signal(s, record) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        if pending:
+            signal.raise_signal(pending[0])
+
+
+@contextlib.contextmanager
 def staged_dir(out: Path, *, force: bool) -> Iterator[Path]:
     """Write a folder whole: yield a temporary sibling folder, then replace ``out`` with it.
 
@@ -312,6 +347,6 @@ def write_trajectory(path: Path, result: SimResult) -> Path:
         if isinstance(v, np.ndarray):
             arrays[f"extra_{k}"] = v
     with atomic_path(Path(path), suffix=".npz") as tmp:
-        with open(tmp, "wb") as fh:
+        with open(tmp, "wb") as fh, interrupts_deferred():  # a zip stopped midway breaks
             np.savez_compressed(fh, **arrays)
     return Path(path)

@@ -117,6 +117,66 @@ def test_signal_keeps_the_earlier_folder_and_exits_with_one_line(tmp_path, sig, 
     assert _siblings(out) == []
 
 
+def _trajectory_result():
+    import warnings
+
+    from smcone import build, scenario
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build.run(scenario.load("example2", ["t_final=0.2"]))[0]
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_inside_the_trajectory_zip_takes_effect_after_the_write(tmp_path, monkeypatch,
+                                                                         sig):
+    # The race test_signal_keeps_the_earlier_folder_and_exits_with_one_line met 2 times in
+    # 25: the signal lands in the close of a zip member of np.savez_compressed, whose
+    # clean-up then raised ValueError ("open writing handle") in place of the interrupt.
+    # Here the signal is sent from inside that close, every time.
+    import signal
+    import zipfile
+
+    from smcone import outputs
+
+    result = _trajectory_result()
+    real_close = zipfile._ZipWriteFile.close
+    sent = []
+
+    def close_interrupted(self):
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), getattr(signal, sig))
+            sum(range(1000))  # bytecodes: a Python handler runs here if one is in force
+        return real_close(self)
+
+    monkeypatch.setattr(zipfile._ZipWriteFile, "close", close_interrupted)
+    path = tmp_path / "trajectory.npz"
+    with outputs.sigterm_raises():
+        with pytest.raises(KeyboardInterrupt if sig == "SIGINT" else outputs.Terminated):
+            outputs.write_trajectory(path, result)
+    assert sent and not path.exists() and os.listdir(tmp_path) == []  # nothing half-written
+
+
+def test_interrupts_deferred_delivers_to_the_earlier_handler():
+    import signal
+
+    from smcone import outputs
+
+    got = []
+    old = signal.signal(signal.SIGINT, lambda s, f: got.append(("earlier", s)))
+    try:
+        with outputs.interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(1000))
+            assert got == []  # held while the block runs
+        assert got == [("earlier", signal.SIGINT)]
+        with outputs.interrupts_deferred():  # nothing pending: nothing delivered
+            pass
+        assert len(got) == 1
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_second_writer_refuses_at_start(tmp_path, capsys):
     out = tmp_path / "r"
     assert main(["run", "example2", "--out", str(out), *QUICK, "--no-rrd",
